@@ -1,0 +1,17 @@
+# The two set-up commands of the README: `make demo` (the main job, small default) and `make test`.
+PYTHON ?= python3
+.PHONY: setup demo test lint
+
+setup:
+	bash scripts/setup.sh
+
+demo: setup
+	crl-bench evaluate --task objectnav --agent oracle --split val --episodes 5 --out runs/demo
+	crl-bench scene --split val --index 3 --out runs/demo
+
+test: setup
+	$(PYTHON) -m pytest -q tests
+	ruff check crl_bench tests benchmarks
+
+lint:
+	ruff check crl_bench tests benchmarks

@@ -1,0 +1,131 @@
+"""The ``crl-bench`` command line (tyro subcommands)."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Literal
+
+import tyro
+
+
+def doctor() -> int:
+    """Print versions and the rendering device; exit 1 with the fix when rendering is impossible."""
+    from crl_bench.doctor import report
+
+    text, ok = report()
+    print(text)
+    return 0 if ok else 1
+
+
+def scene(split: str = "val", index: int = 3, out: Path = Path("runs/scene"), task: str = "objectnav",
+          episode: int = 0) -> int:
+    """Write a top-down map (rooms, objects, an episode's shortest path) and a first-person frame.
+
+    Args:
+        split: scene split (pretrain, train, val, test).
+        index: house index within the split.
+        out: output directory (``topdown.png``, ``first_person.png``).
+        task: task whose fixed episodes are shown (pointnav, objectnav, imagenav).
+        episode: which of that house's episodes to draw.
+    """
+    import gymnasium as gym
+    from PIL import Image
+
+    from crl_bench.envs.episodes import load_episodes
+    from crl_bench.registry import task_class, task_id
+    from crl_bench.scenes.house import check_split, generate_house
+    from crl_bench.scenes.topdown import draw_topdown
+
+    check_split(split, index)
+    cls = task_class(task)
+    house = generate_house(split, index, cls.HOUSE_CONFIG)
+    out.mkdir(parents=True, exist_ok=True)
+    ep, ep_index = None, None
+    if split != "pretrain":
+        eps = load_episodes(cls.TASK_NAME, split)
+        mine = [i for i, e in enumerate(eps) if e.house_index == index]
+        if mine:
+            ep_index = mine[min(episode, len(mine) - 1)]
+            ep = eps[ep_index]
+    draw_topdown(house, out / "topdown.png", ep, cls.AGENT_RADIUS)
+    if ep_index is not None:
+        env = gym.make(task_id(task), split=split)
+        obs, _ = env.reset(options={"episode_index": ep_index})
+    else:
+        env = gym.make("CRL-Explore-v0", split=split, house_indices=[index])
+        obs, _ = env.reset(seed=0)
+    Image.fromarray(obs["rgb"][0].cpu().numpy()).save(out / "first_person.png")
+    if "imagegoal" in obs:
+        Image.fromarray(obs["imagegoal"][0].cpu().numpy()).save(out / "goal_image.png")
+    env.close()
+    print(f"wrote {out / 'topdown.png'} and {out / 'first_person.png'}" + (f" (episode {ep.episode_id})" if ep else ""))
+    return 0
+
+
+def episodes(task: Literal["pointnav", "objectnav", "imagenav", "all"] = "all",
+             split: Literal["train", "val", "test", "all"] = "all") -> int:
+    """Regenerate the committed fixed episode sets under ``tasks/``.
+
+    Args:
+        task: which task's sets to regenerate.
+        split: which split's sets to regenerate.
+    """
+    from crl_bench.envs.episodes import EPISODE_SET_SIZES, write_episode_set
+    from crl_bench.registry import GOAL_TASKS, task_class
+
+    for t in GOAL_TASKS if task == "all" else (task,):
+        for s in EPISODE_SET_SIZES if split == "all" else (split,):
+            path = write_episode_set(task_class(t), s)
+            print(f"wrote {path}")
+    return 0
+
+
+def evaluate(task: str = "objectnav", agent: Literal["oracle", "random"] = "oracle", split: str = "val",
+             episodes: int | None = None, seed: int = 0, out: Path | None = None) -> int:
+    """Evaluate the oracle or a random agent on a task's fixed episodes; print the mean metrics.
+
+    Args:
+        task: pointnav, objectnav or imagenav.
+        agent: oracle (geodesic shortest-path follower) or random (uniform actions).
+        split: episode split (train, val, test).
+        episodes: evaluate only the first N episodes.
+        seed: seed of the run (the random agent's actions).
+        out: directory for ``episodes.jsonl`` and ``summary.json``.
+    """
+    from crl_bench.harness.evaluate import OracleAgent, RandomAgent, make_eval_env, summarize, write_records
+
+    env = make_eval_env(task, split)
+    ag = OracleAgent(env) if agent == "oracle" else RandomAgent(seed=seed)
+    n = len(env.unwrapped._fixed) if episodes is None else min(episodes, len(env.unwrapped._fixed))
+    from crl_bench.harness.evaluate import evaluate as run_eval
+
+    records = run_eval(env, ag, range(n), seed=seed)
+    summary = summarize(records)
+    print("| task | agent | split | episodes | " + " | ".join(summary) + " |")
+    print("|---|---|---|---|" + "---|" * len(summary))
+    print(f"| {task} | {agent} | {split} | {n} | " + " | ".join(f"{v:.3f}" for v in summary.values()) + " |")
+    if out is not None:
+        write_records(records, out / "episodes.jsonl")
+        (out / "summary.json").write_text(json.dumps({"task": task, "agent": agent, "split": split,
+                                                      "episodes": n, **summary}, indent=2))
+    env.close()
+    return 0
+
+
+COMMANDS = {"doctor": doctor, "scene": scene, "episodes": episodes, "evaluate": evaluate}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``crl-bench`` console script."""
+    try:
+        rc = tyro.extras.subcommand_cli_from_dict(COMMANDS, args=argv)
+    except ValueError as e:  # bad input: a clear message, no traceback
+        print(f"crl-bench: error: {e}", file=sys.stderr)
+        return 2
+    return int(rc or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

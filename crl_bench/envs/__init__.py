@@ -1,0 +1,4 @@
+"""The registered crl-bench navigation tasks (importing this module registers them)."""
+
+from crl_bench.envs import explore, imagenav, objectnav, pointnav  # noqa: F401  (registration)
+from crl_bench.envs.nav_base import ACTION_NAMES, AgentConfig, NavEnv  # noqa: F401

@@ -1,0 +1,497 @@
+"""The shared navigation base of every crl-bench task: a camera on a kinematic body in a house.
+
+The agent has no robot model (``robot_uids="none"``): its state is a batched tensor of planar
+positions, headings and camera pitches, moved by habitat's discrete actions with collision against
+the house's occupancy grid. A kinematic actor without shapes carries the camera. Nothing in
+``step`` loops over environments in Python, so the same code runs one env on ``physx_cpu`` or
+hundreds on ``physx_cuda`` (a different house per sub-scene).
+
+Actions (habitat): 0 STOP, 1 MOVE_FORWARD, 2 TURN_LEFT, 3 TURN_RIGHT, 4 LOOK_UP, 5 LOOK_DOWN.
+Moves that would leave the navigable area do not happen (no sliding, as habitat's ObjectNav).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+import sapien
+import torch
+from mani_skill.envs.sapien_env import BaseEnv
+from mani_skill.sensors.camera import CameraConfig
+from mani_skill.utils.structs.pose import Pose
+
+from crl_bench import metrics
+from crl_bench.doctor import check_rendering
+from crl_bench.envs.episodes import Episode, load_episodes
+from crl_bench.scenes.build import build_house_actor
+from crl_bench.scenes.house import SPLIT_SIZES, SPLITS, HouseConfig, generate_house
+
+STOP, MOVE_FORWARD, TURN_LEFT, TURN_RIGHT, LOOK_UP, LOOK_DOWN = range(6)
+ACTION_NAMES = ("STOP", "MOVE_FORWARD", "TURN_LEFT", "TURN_RIGHT", "LOOK_UP", "LOOK_DOWN")
+
+
+@dataclass(frozen=True)
+class AgentConfig:
+    """The embodiment shared by every task (habitat's ObjectNav MP3D settings where they exist)."""
+
+    forward_step: float = 0.25
+    """MOVE_FORWARD distance (m)."""
+    turn_angle: float = 30.0
+    """TURN_LEFT/RIGHT angle (degrees)."""
+    tilt_angle: float = 10.0
+    """LOOK_UP/DOWN angle (degrees; the paper's text, the authors' code used 30)."""
+    max_tilt: float = 30.0
+    """Camera pitch is clipped to +-max_tilt degrees."""
+    camera_height: float = 0.88
+    """Camera height above the floor (m)."""
+    hfov: float = 79.0
+    """Horizontal field of view (degrees)."""
+    collision_samples: int = 5
+    """Points checked along each forward step for collision."""
+
+
+class NavEnv(BaseEnv):
+    """Base class of the crl-bench navigation tasks; subclasses define the goal and metrics.
+
+    Args:
+        split: scene split (``pretrain``, ``train``, ``val``, ``test``).
+        image_size: square RGB observation size in pixels.
+        episodes: ``"fixed"`` uses the committed episode set of the task and split; ``"random"``
+            samples start poses (and goals) in random houses of the split on every reset.
+        house_indices: restrict the houses used (indices within the split).
+        agent_config: the embodiment (:class:`AgentConfig`).
+        **kwargs: passed to ManiSkill's ``BaseEnv`` (``num_envs``, ``sim_backend``, ...).
+    """
+
+    SUPPORTED_ROBOTS = ["none"]
+    SUPPORTED_OBS_MODES = ("rgb",)
+    SUPPORTED_REWARD_MODES = ("dense", "none")
+
+    TASK_NAME = "nav"
+    DEFAULT_SPLIT = "train"
+    SUCCESS_DISTANCE = 0.2
+    AGENT_RADIUS = 0.18
+    HOUSE_CONFIG = HouseConfig()
+    EPISODE_DISTANCE_RANGE = (1.0, 15.0)
+    HAS_GOAL = True
+    DEFAULT_EPISODES = "fixed"
+
+    def __init__(self, *args, split: str | None = None, image_size: int = 128, episodes: str | None = None,
+                 house_indices: list[int] | None = None, agent_config: AgentConfig = AgentConfig(),
+                 robot_uids="none", **kwargs):
+        split = self.DEFAULT_SPLIT if split is None else split
+        episodes = self.DEFAULT_EPISODES if episodes is None else episodes
+        if split not in SPLITS:
+            raise ValueError(f"unknown split {split!r}; valid splits: {', '.join(SPLITS)}")
+        if episodes not in ("fixed", "random"):
+            raise ValueError(f"unknown episodes mode {episodes!r}; valid: 'fixed', 'random'")
+        if episodes == "fixed" and split == "pretrain":
+            raise ValueError("the pretrain split has no fixed episode set; use episodes='random'")
+        if not isinstance(image_size, int) or not 16 <= image_size <= 1024:
+            raise ValueError(f"image_size must be an int in [16, 1024], got {image_size!r}")
+        if robot_uids not in ("none", None):
+            raise ValueError(f"crl-bench tasks have no robot; robot_uids must be 'none', got {robot_uids!r}")
+        sim_backend = kwargs.get("sim_backend", "auto")
+        if kwargs.get("num_envs", 1) > 1 and sim_backend in ("cpu", "physx_cpu"):
+            raise ValueError(
+                f"num_envs={kwargs['num_envs']} needs the GPU backend (sim_backend='physx_cuda'); on "
+                "physx_cpu run one env per process and vectorise with crl_bench.envs.make_vector_env")
+        self.split = split
+        self.image_size = image_size
+        self.episode_mode = episodes
+        self.agent_cfg = agent_config
+        self._fixed: list[Episode] | None = None
+        if episodes == "fixed":
+            self._fixed = load_episodes(self.TASK_NAME, split)
+            if house_indices is not None:
+                self._fixed = [e for e in self._fixed if e.house_index in set(house_indices)]
+            if not self._fixed:
+                raise ValueError(f"no episodes of {self.TASK_NAME}/{split} in houses {house_indices}")
+        self._house_pool = (sorted({e.house_index for e in self._fixed}) if self._fixed is not None
+                            else list(house_indices if house_indices is not None else range(SPLIT_SIZES[split])))
+        for h in self._house_pool:
+            if not 0 <= h < SPLIT_SIZES[split]:
+                raise ValueError(f"house index {h} out of range for split {split!r} (0..{SPLIT_SIZES[split] - 1})")
+        self._pending_houses: list[int] | None = None
+        self.loaded_houses: list[int] = []
+        self._ep_rng = np.random.default_rng(0)
+        self.current_episodes: list[Episode | None] = []
+        kwargs.setdefault("sim_config", {"spacing": 40.0, "sim_freq": 100, "control_freq": 100})
+        kwargs.setdefault("render_backend", "gpu" if torch.cuda.is_available() else "cpu")
+        check_rendering()  # a clear error naming the fix when no Vulkan device exists
+        super().__init__(*args, robot_uids="none", **kwargs)
+        self.single_action_space = gym.spaces.Discrete(len(ACTION_NAMES))
+        self.action_space = (self.single_action_space if self.num_envs == 1
+                             else gym.spaces.MultiDiscrete([len(ACTION_NAMES)] * self.num_envs))
+        self._orig_single_action_space = self.single_action_space
+
+    # ------------------------------------------------------------------ scene
+    def _load_agent(self, options: dict):
+        super()._load_agent(options)
+
+    def _load_scene(self, options: dict):
+        houses = self._pending_houses or [self._house_pool[0]] * self.num_envs
+        self.loaded_houses = list(houses)
+        self.houses = [generate_house(self.split, h, self.HOUSE_CONFIG) for h in houses]
+        for i, house in enumerate(self.houses):
+            build_house_actor(self.scene, house, i if self.num_envs > 1 else None, name=f"house-{i}")
+        mount = self.scene.create_actor_builder()
+        mount.initial_pose = sapien.Pose()
+        self.camera_mount = mount.build_kinematic("camera_mount")
+        grids = [house.grid(self.AGENT_RADIUS) for house in self.houses]
+        hmax = max(g.nav.shape[0] for g in grids)
+        wmax = max(g.nav.shape[1] for g in grids)
+        nav = np.zeros((self.num_envs, hmax, wmax), dtype=bool)
+        for i, g in enumerate(grids):
+            nav[i, : g.nav.shape[0], : g.nav.shape[1]] = g.nav
+        self.grids = grids
+        self.nav_tensor = torch.as_tensor(nav, device=self.device)
+        self.grid_res = self.HOUSE_CONFIG.grid_resolution
+        n, dev = self.num_envs, self.device
+        self.agent_pos = torch.zeros(n, 2, device=dev)
+        self.agent_heading = torch.zeros(n, device=dev)
+        self.agent_pitch = torch.zeros(n, device=dev)
+        self.dist_field = torch.full((n, hmax, wmax), float("inf"), device=dev)
+        self.start_distance = torch.ones(n, device=dev)
+        self.path_length = torch.zeros(n, device=dev)
+        self.called_stop = torch.zeros(n, dtype=torch.bool, device=dev)
+        self.prev_distance = torch.zeros(n, device=dev)
+        self.current_episodes = [None] * n
+        tiles = int(np.ceil(max(hmax, wmax) * self.grid_res / 0.1)) + 2
+        self.visited = torch.zeros(n, tiles, tiles, dtype=torch.bool, device=dev)
+
+    def _load_lighting(self, options: dict):
+        self.scene.set_ambient_light(list(self.houses[0].ambient))
+
+    @property
+    def _default_sensor_configs(self):
+        s = self.image_size
+        return [CameraConfig("rgb", pose=sapien.Pose(), width=s, height=s, fov=np.deg2rad(self.agent_cfg.hfov),
+                             near=0.05, far=30.0, mount=self.camera_mount)]
+
+    @property
+    def _default_human_render_camera_configs(self):
+        return []
+
+    # ------------------------------------------------------------------ reset
+    def reset(self, seed=None, options=None):
+        """Reset (all envs, or ``options["env_idx"]``); ``options["episode_index"]`` picks fixed
+        episodes (an int, or one per reset env); otherwise episodes are drawn from the seeded rng."""
+        options = dict(options or {})
+        if seed is not None:
+            s = seed[0] if isinstance(seed, (list, tuple, np.ndarray)) else seed
+            self._ep_rng = np.random.default_rng(int(s))
+        if "env_idx" in options:
+            env_idx = [int(i) for i in torch.as_tensor(options["env_idx"]).reshape(-1).tolist()]
+        else:
+            env_idx = list(range(self.num_envs))
+        full = len(env_idx) == self.num_envs
+        chosen = self._choose_episodes(env_idx, options.get("episode_index"), allow_new_houses=full)
+        if full:
+            houses = [ep.house_index for ep in chosen]
+            if houses != self.loaded_houses:
+                options["reconfigure"] = True
+                self._pending_houses = houses
+        self._chosen = dict(zip(env_idx, chosen))
+        return super().reset(seed=seed, options=options)
+
+    def _choose_episodes(self, env_idx, episode_index, allow_new_houses: bool) -> list[Episode]:
+        if episode_index is not None:
+            if self._fixed is None:
+                raise ValueError("episode_index needs episodes='fixed'")
+            idx = np.atleast_1d(np.asarray(episode_index)).tolist()
+            if len(idx) == 1 and len(env_idx) > 1:
+                idx = [idx[0] + k for k in range(len(env_idx))]
+            if len(idx) != len(env_idx):
+                raise ValueError(f"episode_index has {len(idx)} entries for {len(env_idx)} envs")
+            for k in idx:
+                if not 0 <= k < len(self._fixed):
+                    raise ValueError(f"episode_index {k} out of range (0..{len(self._fixed) - 1})")
+            eps = [self._fixed[k] for k in idx]
+            if not allow_new_houses:
+                for i, ep in zip(env_idx, eps):
+                    if ep.house_index != self.loaded_houses[i]:
+                        raise ValueError("a partial reset cannot change the house of an env")
+            return eps
+        out = []
+        for i in env_idx:
+            house = (int(self._ep_rng.choice(self._house_pool)) if allow_new_houses or not self.loaded_houses
+                     else self.loaded_houses[i])
+            if self._fixed is not None:
+                cands = [e for e in self._fixed if e.house_index == house]
+                out.append(cands[int(self._ep_rng.integers(len(cands)))])
+            else:
+                out.append(self._random_episode(house))
+        return out
+
+    def _random_episode(self, house_index: int) -> Episode:
+        """A start pose (and goal) drawn at random in a house: the ``episodes='random'`` mode."""
+        house = generate_house(self.split, house_index, self.HOUSE_CONFIG)
+        grid = house.grid(self.AGENT_RADIUS)
+        nav_cells = np.argwhere(grid.nav)
+        for _ in range(100):
+            goal = self.sample_goal(house, grid, self._ep_rng) if self.HAS_GOAL else {}
+            if goal is None:
+                continue
+            start = nav_cells[self._ep_rng.integers(len(nav_cells))]
+            d = 0.0
+            if self.HAS_GOAL:
+                d = float(grid.distance_field(self.goal_cells(house, grid, goal))[start[0], start[1]])
+                lo, hi = self.EPISODE_DISTANCE_RANGE
+                if not (np.isfinite(d) and lo <= d <= hi):
+                    continue
+            xy = grid.to_world(start)
+            return Episode(f"{self.TASK_NAME}-{self.split}-{house_index:04d}-random", self.TASK_NAME, self.split,
+                           house_index, (float(xy[0]), float(xy[1])), float(self._ep_rng.uniform(-np.pi, np.pi)),
+                           goal, d, [])
+        raise RuntimeError(f"could not sample an episode in house {self.split}/{house_index}")
+
+    def _initialize_episode(self, env_idx: torch.Tensor, options: dict):
+        idx = [int(i) for i in env_idx.tolist()]
+        eps = [self._chosen[i] for i in idx]
+        dev = self.device
+        t = torch.as_tensor(idx, device=dev, dtype=torch.long)
+        self.agent_pos[t] = torch.tensor([e.start_position for e in eps], device=dev, dtype=torch.float32)
+        self.agent_heading[t] = torch.tensor([e.start_heading for e in eps], device=dev, dtype=torch.float32)
+        self.agent_pitch[t] = 0.0
+        self.path_length[t] = 0.0
+        self.called_stop[t] = False
+        self.visited[t] = False
+        for i, ep in zip(idx, eps):
+            self.current_episodes[i] = ep
+            if self.HAS_GOAL:
+                grid = self.grids[i]
+                field = grid.distance_field(self.goal_cells(self.houses[i], grid, ep.goal))
+                self.dist_field[i] = float("inf")
+                self.dist_field[i, : field.shape[0], : field.shape[1]] = torch.as_tensor(field, device=dev)
+        self._init_goals(t, eps)
+        d = self._distance_to_goal()
+        self.start_distance[t] = torch.clamp(d[t], min=1e-6)
+        self.prev_distance[t] = d[t]
+        self._mark_visited()
+        self._update_camera()
+
+    def _init_goals(self, env_idx: torch.Tensor, episodes: list[Episode]) -> None:
+        """Task hook: set per-env goal tensors for the reset envs."""
+
+    # ------------------------------------------------------------------ dynamics
+    def _step_action(self, action):
+        a = torch.as_tensor(np.asarray(action) if not torch.is_tensor(action) else action, device=self.device)
+        a = a.reshape(-1).long()
+        if a.numel() != self.num_envs:
+            raise ValueError(f"expected {self.num_envs} action(s), got shape {tuple(a.shape)}")
+        if torch.any((a < 0) | (a >= len(ACTION_NAMES))):
+            raise ValueError(f"actions must be integers in [0, {len(ACTION_NAMES) - 1}] "
+                             f"({', '.join(ACTION_NAMES)}), got {a.tolist()}")
+        cfg = self.agent_cfg
+        active = ~self.called_stop
+        fwd = (a == MOVE_FORWARD) & active
+        target = self.agent_pos + cfg.forward_step * torch.stack(
+            [torch.cos(self.agent_heading), torch.sin(self.agent_heading)], dim=-1)
+        ok = self._segment_free(self.agent_pos, target)
+        move = fwd & ok
+        new_pos = torch.where(move[:, None], target, self.agent_pos)
+        self.path_length += torch.linalg.norm(new_pos - self.agent_pos, dim=-1)
+        self.agent_pos = new_pos
+        turn = np.deg2rad(cfg.turn_angle)
+        self.agent_heading = torch.remainder(
+            self.agent_heading + turn * ((a == TURN_LEFT) & active).float()
+            - turn * ((a == TURN_RIGHT) & active).float() + np.pi, 2 * np.pi) - np.pi
+        tilt, lim = np.deg2rad(cfg.tilt_angle), np.deg2rad(cfg.max_tilt)
+        self.agent_pitch = torch.clamp(
+            self.agent_pitch + tilt * ((a == LOOK_UP) & active).float() - tilt * ((a == LOOK_DOWN) & active).float(),
+            -lim, lim)
+        if self.HAS_GOAL:
+            self.called_stop |= (a == STOP)
+        self.last_collision = fwd & ~ok
+        self._mark_visited()
+        self._update_camera()
+        return a
+
+    def _segment_free(self, start: torch.Tensor, end: torch.Tensor) -> torch.Tensor:
+        """True per env where every sample on the segment start->end is navigable."""
+        k = self.agent_cfg.collision_samples
+        ts = torch.linspace(0.0, 1.0, k + 1, device=self.device)[1:]
+        pts = start[:, None, :] + ts[None, :, None] * (end - start)[:, None, :]
+        return self._navigable(pts).all(dim=1)
+
+    def _navigable(self, pts: torch.Tensor) -> torch.Tensor:
+        """Navigability of world points (N, K, 2) in each env's grid."""
+        n, h, w = self.nav_tensor.shape
+        ix = torch.floor(pts[..., 0] / self.grid_res).long()
+        iy = torch.floor(pts[..., 1] / self.grid_res).long()
+        inside = (ix >= 0) & (iy >= 0) & (ix < w) & (iy < h)
+        env = torch.arange(n, device=self.device)[:, None].expand_as(ix)
+        val = self.nav_tensor[env, iy.clamp(0, h - 1), ix.clamp(0, w - 1)]
+        return val & inside
+
+    def _lookup(self, field: torch.Tensor, xy: torch.Tensor) -> torch.Tensor:
+        """Value of a per-env grid field (N, H, W) at positions (N, 2) (nearest cell)."""
+        n, h, w = field.shape
+        ix = torch.floor(xy[:, 0] / self.grid_res).long().clamp(0, w - 1)
+        iy = torch.floor(xy[:, 1] / self.grid_res).long().clamp(0, h - 1)
+        return field[torch.arange(n, device=self.device), iy, ix]
+
+    def _distance_to_goal(self) -> torch.Tensor:
+        return self._lookup(self.dist_field, self.agent_pos)
+
+    def _mark_visited(self) -> None:
+        tiles = metrics.tile_index(self.agent_pos).clamp(0, self.visited.shape[1] - 1)
+        self.visited[torch.arange(self.num_envs, device=self.device), tiles[:, 1], tiles[:, 0]] = True
+
+    def camera_pose(self, pos: torch.Tensor, heading: torch.Tensor, pitch: torch.Tensor) -> Pose:
+        """Batched camera pose (SAPIEN camera frame: x forward, y left, z up)."""
+        cz, sz = torch.cos(heading / 2), torch.sin(heading / 2)
+        cy, sy = torch.cos(-pitch / 2), torch.sin(-pitch / 2)
+        q = torch.stack([cz * cy, -sz * sy, cz * sy, sz * cy], dim=-1)
+        p = torch.cat([pos, torch.full_like(pos[:, :1], self.agent_cfg.camera_height)], dim=-1)
+        return Pose.create_from_pq(p=p, q=q)
+
+    def _update_camera(self, pose: Pose | None = None) -> None:
+        self.camera_mount.set_pose(pose if pose is not None else
+                                   self.camera_pose(self.agent_pos, self.agent_heading, self.agent_pitch))
+        if self.gpu_sim_enabled:
+            self.scene._gpu_apply_all()
+
+    # ------------------------------------------------------------------ obs / info / reward
+    def render_rgb(self) -> torch.Tensor:
+        """Render the agent camera of every env: (N, H, W, 3) uint8."""
+        return self._get_obs_sensor_data()["rgb"]["rgb"]
+
+    def get_obs(self, info: dict | None = None, unflattened: bool = False):
+        if info is None:
+            info = self.get_info()
+        obs = {"rgb": self.render_rgb()}
+        obs.update(self._task_obs())
+        return obs
+
+    def _task_obs(self) -> dict:
+        """Task hook: goal observations."""
+        return {}
+
+    def _get_obs_agent(self):
+        return {}
+
+    def get_state_dict(self):
+        return {"position": self.agent_pos.clone(), "heading": self.agent_heading.clone(),
+                "pitch": self.agent_pitch.clone()}
+
+    def set_state_dict(self, state: dict, env_idx=None):
+        idx = slice(None) if env_idx is None else torch.as_tensor(env_idx, device=self.device)
+        self.agent_pos[idx] = torch.as_tensor(state["position"], device=self.device, dtype=torch.float32)
+        self.agent_heading[idx] = torch.as_tensor(state["heading"], device=self.device, dtype=torch.float32)
+        self.agent_pitch[idx] = torch.as_tensor(state["pitch"], device=self.device, dtype=torch.float32)
+        self._update_camera()
+
+    def evaluate(self) -> dict:
+        info = {"tiles_visited": self.visited.flatten(1).sum(dim=1)}
+        if not self.HAS_GOAL:
+            return info
+        d = self._distance_to_goal()
+        succ = metrics.success(self.called_stop, d, self.SUCCESS_DISTANCE)
+        info.update(
+            success=succ,
+            fail=self.called_stop & ~succ,
+            distance_to_goal=d,
+            spl=metrics.spl(succ, self.start_distance, self.path_length),
+            softspl=metrics.softspl(d, self.start_distance, self.path_length),
+            path_length=self.path_length.clone(),
+            start_distance=self.start_distance.clone(),
+        )
+        return info
+
+    def compute_dense_reward(self, obs, action, info: dict):
+        """Habitat's shaping: decrease in geodesic distance, +2.5 on success, -0.01 per step."""
+        if not self.HAS_GOAL:
+            return torch.zeros(self.num_envs, device=self.device)
+        d = info["distance_to_goal"]
+        reward = (self.prev_distance - d) + 2.5 * info["success"].float() - 0.01
+        self.prev_distance = d.clone()
+        return reward
+
+    def compute_normalized_dense_reward(self, obs, action, info: dict):
+        return self.compute_dense_reward(obs, action, info)
+
+    # ------------------------------------------------------------------ oracle
+    def oracle_action(self, max_lookahead: int = 3) -> torch.Tensor:
+        """Per env, the next action on the geodesic shortest path; STOP once within success distance.
+
+        Considers the 360/turn_angle headings reachable by turning and the collision-free forward
+        steps along them; picks the heading whose step lowers the geodesic distance most, and turns
+        towards it or moves. Where no single step makes progress (at corners and door jambs it
+        searches sequences of up to ``max_lookahead`` steps and heads along the best one's first.
+        """
+        if not self.HAS_GOAL:
+            raise ValueError(f"{self.TASK_NAME} has no goal, so no oracle")
+        cfg = self.agent_cfg
+        n_dirs = int(round(360.0 / cfg.turn_angle))
+        k = torch.arange(n_dirs, device=self.device)
+        turns = torch.where(k <= n_dirs // 2, k, k - n_dirs)  # +: left turns, -: right turns
+        heads = self.agent_heading[:, None] + turns[None, :] * np.deg2rad(cfg.turn_angle)
+        step = cfg.forward_step * torch.stack([torch.cos(heads), torch.sin(heads)], dim=-1)  # (N, D, 2)
+        n = self.num_envs
+        d = self._distance_to_goal()
+        # best[i, j]: lowest distance reachable by a sequence of steps starting along heading j
+        best = torch.full((n, n_dirs), float("inf"), device=self.device)
+        pos = self.agent_pos[:, None, :].expand(n, n_dirs, 2)  # frontier, first heading index = column
+        first = torch.arange(n_dirs, device=self.device)[None, :].expand(n, n_dirs)
+        pos, first = pos + step, first
+        alive = self._segment_free_many(self.agent_pos[:, None, :].expand(n, n_dirs, 2), pos)
+        for depth in range(max_lookahead):
+            val = self._lookup_many(self.dist_field, pos).masked_fill(~alive, float("inf"))
+            best = best.scatter_reduce(1, first, val, reduce="amin")
+            progressed = (best.min(dim=1).values < d - 1e-4)
+            if depth == max_lookahead - 1 or bool(progressed.all()):
+                break
+            # expand every frontier node along every heading
+            m = pos.shape[1]
+            nxt = pos[:, :, None, :] + step[:, None, :, :]  # (N, M, D, 2)
+            ok = alive[:, :, None] & self._segment_free_many(
+                pos[:, :, None, :].expand(n, m, n_dirs, 2).reshape(n, m * n_dirs, 2), nxt.reshape(n, m * n_dirs, 2)
+            ).reshape(n, m, n_dirs)
+            pos = nxt.reshape(n, m * n_dirs, 2)
+            first = first[:, :, None].expand(n, m, n_dirs).reshape(n, m * n_dirs)
+            alive = ok.reshape(n, m * n_dirs)
+        score = best + 1e-3 * turns.abs()[None, :].float()  # prefer fewer turns among equals
+        j = torch.argmin(score, dim=1)
+        best_turn = turns[j]
+        best_val = best[torch.arange(n, device=self.device), j]
+        action = torch.where(best_turn > 0, TURN_LEFT, TURN_RIGHT)
+        action = torch.where(best_turn == 0, torch.full_like(action, MOVE_FORWARD), action)
+        near = d < self.SUCCESS_DISTANCE
+        stuck = ~(best_val < d - 1e-4)
+        action = torch.where(near & (stuck | (d < self.SUCCESS_DISTANCE - 0.05)), torch.full_like(action, STOP),
+                             action)
+        # level the camera before anything else
+        action = torch.where(self.agent_pitch > 1e-3, torch.full_like(action, LOOK_DOWN), action)
+        action = torch.where(self.agent_pitch < -1e-3, torch.full_like(action, LOOK_UP), action)
+        return action
+
+    def _segment_free_many(self, start: torch.Tensor, end: torch.Tensor) -> torch.Tensor:
+        """:meth:`_segment_free` for (N, M, 2) segments."""
+        n, m, _ = start.shape
+        k = self.agent_cfg.collision_samples
+        ts = torch.linspace(0.0, 1.0, k + 1, device=self.device)[1:]
+        pts = start[:, :, None, :] + ts[None, None, :, None] * (end - start)[:, :, None, :]
+        return self._navigable(pts.reshape(n, m * k, 2)).reshape(n, m, k).all(dim=2)
+
+    def _lookup_many(self, field: torch.Tensor, xy: torch.Tensor) -> torch.Tensor:
+        """:meth:`_lookup` for (N, M, 2) positions."""
+        n, h, w = field.shape
+        ix = torch.floor(xy[..., 0] / self.grid_res).long().clamp(0, w - 1)
+        iy = torch.floor(xy[..., 1] / self.grid_res).long().clamp(0, h - 1)
+        env = torch.arange(n, device=self.device)[:, None].expand_as(ix)
+        return field[env, iy, ix]
+
+    # ------------------------------------------------------------------ goals (task hooks)
+    @classmethod
+    def sample_goal(cls, house, grid, rng) -> dict | None:
+        """Task hook: draw a goal in a house (used by episode generation); None to retry."""
+        raise NotImplementedError
+
+    @classmethod
+    def goal_cells(cls, house, grid, goal: dict) -> np.ndarray:
+        """Task hook: the grid cells (K, 2) the geodesic distance to the goal is measured to."""
+        raise NotImplementedError

@@ -1,0 +1,85 @@
+"""CRL-ObjectNav-v0: find an instance of a named object category.
+
+**Task sheet**
+
+- Description: navigate to any instance of the goal category and call STOP near it.
+- Randomizations: fixed episode sets per split (``tasks/objectnav/<split>.json``): house, start
+  pose, goal category (one present in the house with reachable view points).
+- Success: STOP called within 0.1 m of a view point. View points (habitat-lab issue 345) are the
+  navigable cells within 1.0 m of an instance's footprint from which the instance is in line of
+  sight (no wall between; furniture is ignored for visibility).
+- Metrics: ``success``, ``spl``, ``softspl``, ``distance_to_goal`` (geodesic distance to the
+  nearest view point of any instance).
+- Observations: ``rgb`` (N, H, W, 3) uint8; ``objectgoal`` (N, 1) int64, an index into
+  :data:`crl_bench.scenes.furniture.CATEGORIES`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from mani_skill.utils.registration import register_env
+
+from crl_bench.envs.nav_base import NavEnv
+from crl_bench.scenes.furniture import CATEGORIES
+
+VIEW_POINT_RADIUS = 1.0
+"""View points are navigable cells within this distance (m) of an instance's footprint."""
+
+
+def view_point_cells(house, grid, category: str) -> np.ndarray:
+    """Cells (K, 2) from which an instance of ``category`` is within 1 m and in line of sight."""
+    key = ("view_points", category, grid.resolution, grid.nav.shape, int(grid.nav.sum()))
+    if key not in house.cache:
+        house.cache[key] = _view_points(house, grid, category)
+    return house.cache[key]
+
+
+def _view_points(house, grid, category: str) -> np.ndarray:
+    cells = np.argwhere(grid.nav)
+    centres = grid.to_world(cells)
+    keep = np.zeros(len(cells), dtype=bool)
+    for obj in house.objects:
+        if obj.category != category:
+            continue
+        (ox, oy), (ex, ey) = obj.position, obj.half_extent
+        nearest = np.stack([np.clip(centres[:, 0], ox - ex, ox + ex), np.clip(centres[:, 1], oy - ey, oy + ey)], 1)
+        close = np.linalg.norm(centres - nearest, axis=1) <= VIEW_POINT_RADIUS
+        idx = np.nonzero(close & ~keep)[0]
+        if len(idx) == 0:
+            continue
+        ts = np.linspace(0.0, 1.0, 16)[None, :, None]
+        pts = centres[idx, None, :] + ts * (nearest[idx, None, :] - centres[idx, None, :])
+        c = grid.to_cell(pts)
+        visible = house.wall_free[c[..., 0], c[..., 1]].all(axis=1)
+        keep[idx[visible]] = True
+    return cells[keep]
+
+
+@register_env("CRL-ObjectNav-v0", max_episode_steps=500)
+class ObjectNavEnv(NavEnv):
+    """Object-goal navigation (see the module task sheet)."""
+
+    TASK_NAME = "objectnav"
+    SUCCESS_DISTANCE = 0.1
+    EPISODE_DISTANCE_RANGE = (1.0, 15.0)
+
+    @classmethod
+    def sample_goal(cls, house, grid, rng):
+        present = [c for c in house.categories() if len(view_point_cells(house, grid, c)) > 0]
+        if not present:
+            return None
+        return {"category": present[int(rng.integers(len(present)))]}
+
+    @classmethod
+    def goal_cells(cls, house, grid, goal):
+        return view_point_cells(house, grid, goal["category"])
+
+    def _init_goals(self, env_idx, episodes):
+        if not hasattr(self, "goal_category") or self.goal_category.shape[0] != self.num_envs:
+            self.goal_category = torch.zeros(self.num_envs, 1, dtype=torch.long, device=self.device)
+        self.goal_category[env_idx, 0] = torch.tensor([CATEGORIES.index(e.goal["category"]) for e in episodes],
+                                                      device=self.device)
+
+    def _task_obs(self):
+        return {"objectgoal": self.goal_category.clone()}

@@ -1,0 +1,1 @@
+"""Downstream harness: evaluation of any ``reset()``/``act()`` agent, training, tables, plots."""

@@ -1,0 +1,138 @@
+"""Evaluate any agent with habitat's interface (``reset()``, ``act(observations) -> action``).
+
+The oracle, a random agent and trained policies all go through :func:`evaluate`, which runs the
+fixed episodes of a task and split one after another and returns one record per episode with
+everything needed to recompute the metrics (positions after every step, actions, start geodesic
+distance).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Protocol
+
+import gymnasium as gym
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from crl_bench.registry import task_id
+
+METRIC_KEYS = ("success", "spl", "softspl", "distance_to_goal")
+
+
+class Agent(Protocol):
+    """Habitat's evaluation agent interface."""
+
+    def reset(self) -> None: ...
+
+    def act(self, observations: dict) -> int: ...
+
+
+class OracleAgent:
+    """Follows the geodesic shortest path (``env.unwrapped.oracle_action()``) and calls STOP."""
+
+    def __init__(self, env: gym.Env):
+        self.env = env.unwrapped
+
+    def reset(self) -> None:
+        pass
+
+    def act(self, observations: dict) -> int:
+        return int(self.env.oracle_action()[0])
+
+
+class RandomAgent:
+    """Uniformly random actions (STOP included), seeded."""
+
+    def __init__(self, num_actions: int = 6, seed: int = 0):
+        self.num_actions = num_actions
+        self.rng = np.random.default_rng(seed)
+
+    def reset(self) -> None:
+        pass
+
+    def act(self, observations: dict) -> int:
+        return int(self.rng.integers(self.num_actions))
+
+
+@dataclass
+class EpisodeRecord:
+    """What happened in one evaluated episode (the fields of ``episodes.jsonl``)."""
+
+    task: str
+    split: str
+    episode_id: str
+    seed: int
+    start_geodesic_distance: float
+    positions: list[list[float]]
+    actions: list[int]
+    success: float
+    spl: float
+    softspl: float
+    distance_to_goal: float
+    steps: int
+
+
+def _unbatch(obs: dict) -> dict:
+    return {k: (v[0].cpu().numpy() if torch.is_tensor(v) else np.asarray(v)[0]) for k, v in obs.items()}
+
+
+def evaluate(env: gym.Env, agent: Agent, episode_indices=None, seed: int = 0,
+             progress: bool = True) -> list[EpisodeRecord]:
+    """Run ``agent`` on fixed episodes of a single-env task (all of them by default)."""
+    base = env.unwrapped
+    if base.num_envs != 1:
+        raise ValueError(f"evaluate() runs one env; got num_envs={base.num_envs}")
+    if base._fixed is None:
+        raise ValueError("evaluate() needs the fixed episode set (episodes='fixed')")
+    if episode_indices is None:
+        episode_indices = range(len(base._fixed))
+    records = []
+    for k in tqdm(list(episode_indices), desc=f"eval {base.TASK_NAME}/{base.split}", disable=not progress):
+        obs, info = env.reset(seed=seed, options={"episode_index": int(k)})
+        agent.reset()
+        positions = [base.agent_pos[0].tolist()]
+        actions = []
+        done = False
+        while not done:
+            action = int(agent.act(_unbatch(obs)))
+            obs, _, term, trunc, info = env.step(action)
+            actions.append(action)
+            positions.append(base.agent_pos[0].tolist())
+            done = bool(term[0]) or bool(trunc[0])
+        ep = base.current_episodes[0]
+        records.append(EpisodeRecord(
+            task=base.TASK_NAME, split=base.split, episode_id=ep.episode_id, seed=seed,
+            start_geodesic_distance=float(base.start_distance[0]),
+            positions=[[round(p[0], 4), round(p[1], 4)] for p in positions], actions=actions,
+            **{m: float(info[m][0]) for m in METRIC_KEYS}, steps=len(actions)))
+    return records
+
+
+def summarize(records: list[EpisodeRecord]) -> dict[str, float]:
+    """Mean of each metric over episodes."""
+    return {m: float(np.mean([getattr(r, m) for r in records])) for m in METRIC_KEYS}
+
+
+def write_records(records: list[EpisodeRecord], path: Path) -> None:
+    """Write records as JSON lines."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w") as f:
+        for r in records:
+            f.write(json.dumps(r.__dict__) + "\n")
+
+
+def recompute_spl(record: dict, success_distance: float) -> float:
+    """SPL from an ``episodes.jsonl`` record: path length from the positions, success as stored."""
+    pos = np.asarray(record["positions"], dtype=np.float64)
+    p = float(np.linalg.norm(np.diff(pos, axis=0), axis=1).sum())
+    l = record["start_geodesic_distance"]
+    return float(record["success"]) * l / max(l, p)
+
+
+def make_eval_env(task: str, split: str, **kwargs) -> gym.Env:
+    """The single-env task used by the evaluator."""
+    return gym.make(task_id(task), split=split, num_envs=1, **kwargs)

@@ -1,0 +1,50 @@
+#!/usr/bin/env bash
+# crl-bench set-up: the Vulkan CPU renderer (Mesa lavapipe >= 24.3) and the Python package.
+# Idempotent; safe to run again. Needs root (or sudo) for the system packages.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+SUDO=""
+if [ "$(id -u)" -ne 0 ]; then
+  if command -v sudo >/dev/null 2>&1; then SUDO="sudo"; else SUDO=""; fi
+fi
+
+mesa_ok() {
+  # true when mesa-vulkan-drivers >= 24.3 is installed
+  local v
+  v=$(dpkg-query -W -f='${Version}' mesa-vulkan-drivers 2>/dev/null || true)
+  [ -n "$v" ] && dpkg --compare-versions "$v" ge 24.3
+}
+
+install_renderer() {
+  if ! command -v apt-get >/dev/null 2>&1; then
+    echo "setup: no apt-get; install Mesa's Vulkan drivers >= 24.3 (lavapipe) by hand" >&2
+    return 0
+  fi
+  if mesa_ok && dpkg-query -W libvulkan1 >/dev/null 2>&1; then
+    echo "setup: mesa-vulkan-drivers $(dpkg-query -W -f='${Version}' mesa-vulkan-drivers) already installed"
+    return 0
+  fi
+  . /etc/os-release
+  export DEBIAN_FRONTEND=noninteractive
+  if [ "${VERSION_CODENAME:-}" = "bookworm" ]; then
+    # Debian 12 ships Mesa 22.3, too old for SAPIEN: take 25.x from bookworm-backports.
+    if ! grep -rqs "bookworm-backports" /etc/apt/sources.list /etc/apt/sources.list.d/; then
+      echo "deb http://deb.debian.org/debian bookworm-backports main" | $SUDO tee /etc/apt/sources.list.d/bookworm-backports.list >/dev/null
+    fi
+    $SUDO apt-get update -q
+    $SUDO apt-get install -y -q -t bookworm-backports mesa-vulkan-drivers libvulkan1
+  else
+    $SUDO apt-get update -q
+    $SUDO apt-get install -y -q mesa-vulkan-drivers libvulkan1
+  fi
+  if ! mesa_ok; then
+    echo "setup: mesa-vulkan-drivers is older than 24.3; SAPIEN will not render on the CPU" >&2
+    exit 1
+  fi
+}
+
+install_renderer
+PY=${PYTHON:-python3}
+$PY -m pip install -q -e ".[test]"
+crl-bench doctor

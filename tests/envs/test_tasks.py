@@ -1,0 +1,153 @@
+"""Every registered task, generated from the registry: API, determinism, metrics, oracle, walls.
+
+These drive real ManiSkill envs rendering real pixels through SAPIEN (lavapipe on CPU).
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from conftest import shared_env
+
+from crl_bench.envs.nav_base import MOVE_FORWARD, STOP, TURN_LEFT
+from crl_bench.harness.evaluate import OracleAgent, RandomAgent, evaluate, summarize
+from crl_bench.registry import GOAL_TASKS, TASKS, task_id
+
+ALL = list(TASKS)
+
+
+def env_for(task: str) -> gym.Env:
+    split = "pretrain" if task == "explore" else "val"
+    return shared_env(task_id(task), split=split)
+
+
+@pytest.mark.parametrize("task", ALL)
+def test_api(task):
+    env = env_for(task)
+    obs, info = env.reset(seed=1)
+    assert env.unwrapped.single_action_space == gym.spaces.Discrete(6)
+    space = env.unwrapped.single_observation_space
+    assert set(obs) == set(space.spaces)
+    s = env.unwrapped.image_size
+    assert obs["rgb"].shape == (1, s, s, 3) and obs["rgb"].dtype == torch.uint8
+    assert obs["rgb"].float().std() > 1.0, "the frame is blank"
+    for _ in range(3):
+        obs, reward, term, trunc, info = env.step(MOVE_FORWARD)
+    assert reward.shape == (1,) and term.shape == (1,) and trunc.shape == (1,)
+    assert "tiles_visited" in info
+    if task in GOAL_TASKS:
+        for key in ("success", "spl", "softspl", "distance_to_goal"):
+            assert key in info and info[key].shape == (1,)
+            assert torch.isfinite(info[key]).all()
+
+
+@pytest.mark.parametrize("task", ALL)
+def test_same_seed_same_first_frame(task):
+    env = env_for(task)
+    a, _ = env.reset(seed=123)
+    env.step(TURN_LEFT)
+    b, _ = env.reset(seed=123)
+    c, _ = env.reset(seed=124)
+    assert torch.equal(a["rgb"], b["rgb"])
+    for k in a:
+        assert torch.equal(a[k], b[k])
+    assert not torch.equal(a["rgb"], c["rgb"])
+
+
+@pytest.mark.parametrize("task", GOAL_TASKS)
+def test_oracle_succeeds(task):
+    env = env_for(task)
+    records = evaluate(env, OracleAgent(env), range(12), progress=False)
+    s = summarize(records)
+    assert s["success"] >= 0.95, s
+    assert s["spl"] >= 0.8, s
+
+
+@pytest.mark.parametrize("task", GOAL_TASKS)
+def test_random_agent_fails(task):
+    env = env_for(task)
+    records = evaluate(env, RandomAgent(seed=0), range(12), progress=False)
+    assert summarize(records)["success"] <= 0.1
+
+
+@pytest.mark.parametrize("task", GOAL_TASKS)
+def test_stop_at_first_step_scores_zero(task):
+    env = env_for(task)
+    env.reset(options={"episode_index": 0})
+    _, _, term, _, info = env.step(STOP)
+    assert bool(term[0])
+    assert float(info["softspl"][0]) == 0.0
+    assert float(info["success"][0]) == 0.0
+
+
+@pytest.mark.parametrize("task", GOAL_TASKS)
+def test_oracle_without_stop_is_not_success(task):
+    env = env_for(task)
+    base = env.unwrapped
+    env.reset(options={"episode_index": 1})
+    done, steps = False, 0
+    while not done:
+        a = int(base.oracle_action()[0])
+        _, _, term, trunc, info = env.step(TURN_LEFT if a == STOP else a)
+        done = bool(term[0] or trunc[0])
+        steps += 1
+    assert bool(trunc[0]) and not bool(term[0])
+    assert float(info["distance_to_goal"][0]) < base.SUCCESS_DISTANCE  # it did get there...
+    assert float(info["success"][0]) == 0.0  # ...but never called STOP
+    assert float(info["spl"][0]) == 0.0
+
+
+@pytest.mark.parametrize("task", ALL)
+def test_forward_never_crosses_a_wall(task):
+    env = env_for(task)
+    base = env.unwrapped
+    rng = np.random.default_rng(0)
+    env.reset(seed=7)
+    house = base.houses[0]  # after reset: a reset may load another house
+    res = house.config.grid_resolution
+    collisions = 0
+    for _ in range(150):
+        a = MOVE_FORWARD if rng.random() < 0.7 else TURN_LEFT
+        before = base.agent_pos[0].numpy().copy()
+        _, _, term, trunc, _ = env.step(a)
+        after = base.agent_pos[0].numpy().copy()
+        collisions += int(a == MOVE_FORWARD and np.allclose(before, after))
+        ts = np.linspace(0, 1, 50)[:, None]
+        pts = before[None] + ts * (after - before)[None]
+        cells = np.floor(pts[:, ::-1] / res).astype(int)
+        assert house.wall_free[cells[:, 0], cells[:, 1]].all(), "moved through a wall"
+        assert base.grids[0].is_navigable(after[None])[0]
+        if bool(term[0] or trunc[0]):
+            env.reset()
+            house = base.houses[0]
+    assert collisions > 0, "the walk never bumped into anything, so the test proves nothing"
+
+
+def test_explore_counts_tiles():
+    env = env_for("explore")
+    env.reset(seed=3)
+    info = None
+    for _ in range(20):
+        _, _, _, _, info = env.step(MOVE_FORWARD)
+    base = env.unwrapped
+    assert 1 <= int(info["tiles_visited"][0]) <= 21
+    assert int(info["tiles_visited"][0]) == int(base.visited[0].sum())
+
+
+def test_bad_input_errors():
+    env = env_for("pointnav")
+    env.reset(options={"episode_index": 0})
+    with pytest.raises(ValueError, match="actions must be integers in"):
+        env.step(7)
+    with pytest.raises(ValueError, match="out of range"):
+        env.reset(options={"episode_index": 10**6})
+    with pytest.raises(ValueError, match="valid splits"):
+        gym.make("CRL-PointNav-v0", split="nope")
+    with pytest.raises(ValueError, match="valid: 'fixed', 'random'"):
+        gym.make("CRL-PointNav-v0", episodes="sometimes")
+    with pytest.raises(ValueError, match="physx_cuda"):
+        gym.make("CRL-PointNav-v0", num_envs=4, sim_backend="physx_cpu")
+    with pytest.raises(ValueError, match="valid tasks"):
+        task_id("cooking")

@@ -1,0 +1,102 @@
+"""Tests for crl_bench.models.encoders, parametrised over the live encoder registry."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+import torch.nn as nn
+
+from crl_bench.models.encoders import ENCODERS, ProjectionHead, group_norm, make_encoder
+
+KNOWN_DIMS = {"resnet50_gn": 2048, "resnet18_gn": 512, "small_cnn": 256}
+IN_SIZE = 64
+_CACHE: dict[str, nn.Module] = {}
+
+
+def _encoder(name: str) -> nn.Module:
+    """One instance per registry entry for the whole module (ResNet50 takes a while to build)."""
+    if name not in _CACHE:
+        torch.manual_seed(0)
+        _CACHE[name] = make_encoder(name, IN_SIZE).eval()
+    return _CACHE[name]
+
+
+@pytest.mark.parametrize("name", sorted(ENCODERS))
+def test_output_shape_and_feature_dim(name):
+    enc = _encoder(name)
+    assert enc.architecture == name and enc.in_size == IN_SIZE
+    if name in KNOWN_DIMS:
+        assert enc.feature_dim == KNOWN_DIMS[name]
+    with torch.no_grad():
+        out = enc(torch.rand(1, 3, IN_SIZE, IN_SIZE))
+    assert out.shape == (1, enc.feature_dim)
+    assert torch.isfinite(out).all()
+
+
+@pytest.mark.parametrize("name", sorted(ENCODERS))
+def test_no_batchnorm_and_normalisation_buffers(name):
+    enc = _encoder(name)
+    assert not any(isinstance(m, nn.modules.batchnorm._BatchNorm) for m in enc.modules())
+    if name.startswith("resnet"):
+        assert any(isinstance(m, nn.GroupNorm) for m in enc.modules())
+    sd = enc.state_dict()
+    assert sd["mean"].shape == (1, 3, 1, 1) and sd["std"].shape == (1, 3, 1, 1)
+    if name.startswith("resnet"):
+        torch.testing.assert_close(sd["mean"].flatten(), torch.tensor([0.485, 0.456, 0.406]))
+    if name == "small_cnn":
+        torch.testing.assert_close(sd["std"].flatten(), torch.full((3,), 0.5))
+
+
+@pytest.mark.parametrize("name", sorted(ENCODERS))
+@pytest.mark.parametrize(
+    "bad",
+    [
+        torch.rand(3, IN_SIZE, IN_SIZE),  # no batch dim
+        torch.rand(1, 1, IN_SIZE, IN_SIZE),  # grey
+        torch.rand(1, IN_SIZE, IN_SIZE, 3),  # channels last
+        torch.rand(1, 3, 16, 16),  # too small for every encoder
+        torch.zeros(1, 3, IN_SIZE, IN_SIZE, dtype=torch.uint8),  # not float
+    ],
+    ids=["3d", "1ch", "nhwc", "tiny", "uint8"],
+)
+def test_bad_input_raises_naming_expected_shape(name, bad):
+    with pytest.raises(ValueError, match=r"\(B, 3, "):
+        _encoder(name)(bad)
+
+
+def test_small_cnn_requires_its_in_size_and_resnets_accept_other_sizes():
+    with pytest.raises(ValueError, match=r"\(B, 3, 64, 64\)"):
+        _encoder("small_cnn")(torch.rand(1, 3, 128, 128))
+    with torch.no_grad():
+        assert _encoder("resnet18_gn")(torch.rand(1, 3, 96, 80)).shape == (1, 512)
+        assert make_encoder("small_cnn", 128)(torch.rand(2, 3, 128, 128)).shape == (2, 256)
+    with pytest.raises(ValueError, match="in_size"):
+        make_encoder("small_cnn", 16)
+
+
+@pytest.mark.parametrize("name", [n for n in sorted(ENCODERS) if n != "resnet50_gn"])
+def test_features_do_not_depend_on_the_batch(name):
+    enc = _encoder(name)
+    x = torch.rand(3, 3, IN_SIZE, IN_SIZE)
+    with torch.no_grad():
+        torch.testing.assert_close(enc(x)[1:2], enc(x[1:2]), atol=1e-5, rtol=1e-4)
+
+
+def test_unknown_encoder_lists_valid_names():
+    with pytest.raises(ValueError, match="small_cnn") as info:
+        make_encoder("vit_huge", 64)
+    assert all(name in str(info.value) for name in ENCODERS)
+
+
+def test_group_norm_groups():
+    assert group_norm(64).num_groups == 32
+    assert group_norm(48).num_groups == 24
+    assert group_norm(8).num_groups == 8
+
+
+def test_projection_head_unit_norm():
+    head = ProjectionHead(512)
+    z = head(torch.randn(5, 512))
+    assert z.shape == (5, 128)
+    torch.testing.assert_close(z.norm(dim=1), torch.ones(5))
+    assert ProjectionHead(32, hidden=16, out=8)(torch.randn(2, 32)).shape == (2, 8)
