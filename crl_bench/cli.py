@@ -15,7 +15,7 @@ def doctor() -> int:
     from crl_bench.doctor import report
 
     text, ok = report()
-    print(text)
+    print(text, flush=True)
     return 0 if ok else 1
 
 
@@ -114,7 +114,56 @@ def evaluate(task: str = "objectnav", agent: Literal["oracle", "random"] = "orac
     return 0
 
 
-COMMANDS = {"doctor": doctor, "scene": scene, "episodes": episodes, "evaluate": evaluate}
+def pretrain(method: str = "crl", profile: Literal["smoke", "small", "paper"] = "small",
+             out: Path | None = None, resume: bool = False, weights: str | None = None,
+             total_frames: int | None = None, num_envs: int | None = None, seed: int = 0,
+             backend: str | None = None, device: str | None = None, wandb: bool = False) -> int:
+    """Pretrain an encoder by exploration (or load one) and write it in the common checkpoint format.
+
+    Args:
+        method: crl, random, counts, rnd, atc, imagenet, pointnav.
+        profile: smoke (seconds), small (a 2-core CPU), paper (GPUs).
+        out: run directory (default runs/pretrain/<method>-<profile>-s<seed>).
+        resume: continue a killed run from its last checkpoint.
+        weights: ImageNet weights file (method imagenet).
+        total_frames: override the profile's frame budget.
+        num_envs: override the profile's number of envs.
+        seed: seed of the run.
+        backend: env backend override (cpu, gpu, auto).
+        device: learning device override (cpu, cuda, auto).
+        wandb: also log to wandb (offline unless WANDB_MODE is set; needs the wandb package).
+    """
+    from crl_bench.methods import method_class
+    from crl_bench.pretrain import run_pretraining
+    from crl_bench.profiles import get_profile
+
+    method_class(method)  # a named error before anything starts
+    overrides = {k: v for k, v in dict(total_frames=total_frames, num_envs=num_envs, backend=backend,
+                                       device=device).items() if v is not None}
+    cfg = get_profile(profile, method=method, seed=seed, wandb=wandb, **overrides)
+    out = out or Path("runs/pretrain") / f"{method}-{profile}-s{seed}"
+    summary = run_pretraining(cfg, out, resume=resume, weights=weights)
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
+def plot_pretrain(runs: list[Path], out: Path = Path("runs/exploration.png")) -> int:
+    """Plot tiles explored per episode and the contrastive loss over pretraining, one line per run.
+
+    Args:
+        runs: pretraining run directories.
+        out: PNG to write.
+    """
+    from crl_bench.plots import plot_exploration
+
+    print(f"wrote {plot_exploration(runs, out)}")
+    return 0
+
+
+COMMANDS = {
+    "doctor": doctor, "scene": scene, "episodes": episodes, "evaluate": evaluate,
+    "pretrain": pretrain, "plot-pretrain": plot_pretrain,
+}
 
 
 def main(argv: list[str] | None = None) -> int:

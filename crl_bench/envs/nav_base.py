@@ -120,8 +120,11 @@ class NavEnv(BaseEnv):
         self.current_episodes: list[Episode | None] = []
         kwargs.setdefault("sim_config", {"spacing": 40.0, "sim_freq": 100, "control_freq": 100})
         kwargs.setdefault("render_backend", "gpu" if torch.cuda.is_available() else "cpu")
-        check_rendering()  # a clear error naming the fix when no Vulkan device exists
-        super().__init__(*args, robot_uids="none", **kwargs)
+        try:
+            super().__init__(*args, robot_uids="none", **kwargs)
+        except RuntimeError:
+            check_rendering()  # raises an error naming the fix when no Vulkan device exists
+            raise
         self.single_action_space = gym.spaces.Discrete(len(ACTION_NAMES))
         self.action_space = (self.single_action_space if self.num_envs == 1
                              else gym.spaces.MultiDiscrete([len(ACTION_NAMES)] * self.num_envs))

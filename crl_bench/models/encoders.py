@@ -130,13 +130,14 @@ class ResNetGN(Encoder):
 
     min_size = RESNET_MIN_SIZE
 
-    def __init__(self, depth: int, in_size: int):
+    def __init__(self, depth: int, in_size: int, group_norm: bool = True):
         super().__init__(in_size, IMAGENET_MEAN, IMAGENET_STD)
         builders = {18: torchvision.models.resnet18, 50: torchvision.models.resnet50}
         if depth not in builders:
             raise ValueError(f"ResNetGN depth must be one of {sorted(builders)}; got {depth}")
         net = builders[depth](weights=None)
-        replace_batchnorm(net)
+        if group_norm:
+            replace_batchnorm(net)
         self.feature_dim = int(net.fc.in_features)
         net.fc = nn.Identity()
         self.backbone = net
@@ -177,6 +178,8 @@ ENCODERS: dict[str, Callable[[int], Encoder]] = {
     "resnet50_gn": lambda in_size: ResNetGN(50, in_size),
     "resnet18_gn": lambda in_size: ResNetGN(18, in_size),
     "small_cnn": lambda in_size: SmallCNN(in_size),
+    # torchvision's own layout with BatchNorm: the architecture ImageNet weights load into
+    "resnet50": lambda in_size: ResNetGN(50, in_size, group_norm=False),
 }
 
 

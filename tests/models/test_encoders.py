@@ -8,7 +8,7 @@ import torch.nn as nn
 
 from crl_bench.models.encoders import ENCODERS, ProjectionHead, group_norm, make_encoder
 
-KNOWN_DIMS = {"resnet50_gn": 2048, "resnet18_gn": 512, "small_cnn": 256}
+KNOWN_DIMS = {"resnet50_gn": 2048, "resnet18_gn": 512, "small_cnn": 256, "resnet50": 2048}
 IN_SIZE = 64
 _CACHE: dict[str, nn.Module] = {}
 
@@ -36,8 +36,9 @@ def test_output_shape_and_feature_dim(name):
 @pytest.mark.parametrize("name", sorted(ENCODERS))
 def test_no_batchnorm_and_normalisation_buffers(name):
     enc = _encoder(name)
-    assert not any(isinstance(m, nn.modules.batchnorm._BatchNorm) for m in enc.modules())
-    if name.startswith("resnet"):
+    has_bn = any(isinstance(m, nn.modules.batchnorm._BatchNorm) for m in enc.modules())
+    assert has_bn == (name == "resnet50")  # only the ImageNet-weights layout keeps BatchNorm
+    if name.endswith("_gn"):
         assert any(isinstance(m, nn.GroupNorm) for m in enc.modules())
     sd = enc.state_dict()
     assert sd["mean"].shape == (1, 3, 1, 1) and sd["std"].shape == (1, 3, 1, 1)

@@ -1,0 +1,355 @@
+"""Batched crl-bench envs with one interface on CPU (worker processes) and GPU (one batched env).
+
+``make_vector_env("pointnav", 8)`` returns a :class:`BatchedEnv`: observations are dicts of
+batched torch tensors, ``step`` auto-resets finished envs *in the same step* and reports the
+finished episodes in ``info``::
+
+    obs, reward, terminated, truncated, info = env.step(actions)   # actions: (N,) int
+    info["done_mask"]            # (N,) bool: terminated | truncated
+    info["final_obs"]            # dict of (N, ...): the last observation where done (obs elsewhere)
+    info["episode"]              # dict of (N,) float32, valid where done: success, spl, softspl,
+                                 # distance_to_goal, tiles_visited (those the task has), length, return
+    info["elapsed_steps"], ...   # the current (post-reset) per-env info of the task
+
+Backends:
+
+- ``cpu``: ``physx_cpu`` holds one env per process, so N envs run in N worker processes
+  (``gymnasium.vector.AsyncVectorEnv``, ``forkserver``, same-step auto-reset), each a 1-env
+  ManiSkill env behind ManiSkill's ``CPUGymWrapper`` with torch limited to one thread (more threads
+  slow the lavapipe renderer down). ``num_envs == 1`` runs in-process on the ``maniskill`` path.
+- ``gpu``: one ManiSkill env with ``num_envs=N`` on ``physx_cuda`` behind ManiSkill's
+  ``ManiSkillVectorEnv`` (auto-reset, terminations honoured); tensors stay on the GPU.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+from gymnasium.vector import AsyncVectorEnv, AutoresetMode
+from gymnasium.vector.async_vector_env import AsyncState
+from gymnasium.vector.utils import batch_space, create_empty_array
+
+from crl_bench.registry import task_id
+
+__all__ = ["BACKENDS", "METRIC_KEYS", "BatchedEnv", "gymnasium_finals", "make_vector_env", "make_worker_env",
+           "maniskill_finals"]
+
+BACKENDS = ("auto", "cpu", "gpu")
+"""Valid ``backend`` arguments of :func:`make_vector_env`."""
+
+METRIC_KEYS = ("success", "spl", "softspl", "distance_to_goal", "tiles_visited")
+"""Task metrics copied into ``info["episode"]`` when a task provides them."""
+
+_NOT_INFO = ("final_obs", "final_info", "final_observation", "episode", "reconfigure")
+_RESERVED_KWARGS = ("num_envs", "sim_backend")
+
+
+# ---------------------------------------------------------------------------- workers (cpu)
+def make_worker_env(env_id: str, env_kwargs: dict) -> gym.Env:
+    """One unbatched numpy env of a worker process (top-level, so it pickles by reference)."""
+    torch.set_num_threads(1)
+    from mani_skill.utils.wrappers.gymnasium import CPUGymWrapper
+
+    import crl_bench  # noqa: F401  (registers the tasks in a fresh process)
+
+    return CPUGymWrapper(gym.make(env_id, num_envs=1, sim_backend="physx_cpu", **env_kwargs))
+
+
+class _SpaceStub(gym.Env):
+    """What the parent's ``AsyncVectorEnv`` builds instead of a real env (its spaces come later)."""
+
+    observation_space = gym.spaces.Dict({})
+    action_space = gym.spaces.Discrete(1)
+
+
+class _FailedEnv(gym.Env):
+    """Stands in for a worker env whose creation raised: re-raises on first use.
+
+    gymnasium's worker builds its env outside its error handling, so a failing constructor would
+    reach the parent as a bare broken pipe; raised from a command, it comes back with its message.
+    """
+
+    observation_space, action_space = _SpaceStub.observation_space, _SpaceStub.action_space
+
+    def __init__(self, exc: BaseException):
+        self.exc = exc
+
+    def get_wrapper_attr(self, name: str):
+        raise self.exc
+
+    def close(self):
+        pass
+
+
+class _WorkerEnvFn:
+    """Picklable env factory: the real env in a worker, a :class:`_SpaceStub` in the parent.
+
+    ``AsyncVectorEnv`` calls its first factory in the parent to learn the spaces; building a real
+    env there would cost seconds and a renderer, so :class:`_AsyncVectorEnv` asks the workers.
+    """
+
+    def __init__(self, env_id: str, env_kwargs: dict):
+        self.env_id, self.env_kwargs, self.parent_pid = env_id, env_kwargs, os.getpid()
+
+    def __call__(self) -> gym.Env:
+        if os.getpid() == self.parent_pid:
+            return _SpaceStub()
+        try:
+            return make_worker_env(self.env_id, self.env_kwargs)
+        except Exception as exc:
+            return _FailedEnv(exc)
+
+
+class _AsyncVectorEnv(AsyncVectorEnv):
+    """``AsyncVectorEnv`` that takes its spaces from the started workers (needs ``shared_memory=False``)."""
+
+    def _check_spaces(self):
+        try:
+            obs_spaces = self.call("observation_space")  # waits for every worker to build its env
+            act_spaces = self.call("action_space")
+            if any(s != obs_spaces[0] for s in obs_spaces) or any(s != act_spaces[0] for s in act_spaces):
+                raise RuntimeError(f"workers disagree on their spaces: {obs_spaces} {act_spaces}")
+        except BaseException:
+            self._state = AsyncState.DEFAULT  # a worker that died mid-call leaves the state pending
+            self.close(terminate=True)
+            raise
+        self.single_observation_space, self.single_action_space = obs_spaces[0], act_spaces[0]
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.observations = create_empty_array(self.single_observation_space, n=self.num_envs, fn=np.zeros)
+        self.spaces_from_workers = True
+
+
+# ---------------------------------------------------------------------------- conversions
+def _obs_to_torch(obs: dict) -> dict[str, torch.Tensor]:
+    return {k: torch.as_tensor(v) for k, v in obs.items()}
+
+
+def _clone(obs: dict) -> dict[str, torch.Tensor]:
+    return {k: v.clone() for k, v in obs.items()}
+
+
+def _batched_info(info: dict, n: int, device) -> dict[str, torch.Tensor]:
+    """The (N, ...) numeric entries of a vector info (masks, finals and ``reconfigure`` dropped)."""
+    out = {}
+    for k, v in info.items():
+        if k.startswith("_") or k in _NOT_INFO:
+            continue
+        if isinstance(v, np.ndarray) and v.dtype == object:
+            continue
+        if isinstance(v, (np.ndarray, torch.Tensor)) and v.ndim >= 1 and v.shape[0] == n:
+            out[k] = torch.as_tensor(v, device=device)
+    return out
+
+
+def gymnasium_finals(info: dict, obs: dict[str, torch.Tensor], done: torch.Tensor):
+    """Final observations and infos from a gymnasium ``SAME_STEP`` vector info.
+
+    gymnasium puts ``info["final_obs"]`` as an object array of per-env observation dicts (None where
+    not done) and ``info["final_info"]`` as a dict of (N,) arrays with ``_key`` masks. Returns
+    ``(final_obs, final_info)``: dicts of (N, ...) tensors, ``final_obs`` equal to ``obs`` where not done.
+    """
+    final_obs = _clone(obs)
+    per_env = info.get("final_obs")
+    for i in torch.nonzero(done).flatten().tolist():
+        for k in final_obs:
+            final_obs[k][i] = torch.as_tensor(per_env[i][k], device=final_obs[k].device)
+    return final_obs, _batched_info(info.get("final_info", {}), done.shape[0], done.device)
+
+
+def maniskill_finals(info: dict, obs: dict[str, torch.Tensor], done: torch.Tensor):
+    """Final observations and infos from a ``ManiSkillVectorEnv`` info (same return as :func:`gymnasium_finals`).
+
+    ManiSkill puts the whole pre-reset batch in ``info["final_observation"]`` / ``info["final_info"]``
+    (only when some env is done), with ``_final_info`` masks.
+    """
+    if "final_observation" not in info:
+        return _clone(obs), {}
+    return dict(info["final_observation"]), _batched_info(info["final_info"], done.shape[0], done.device)
+
+
+# ---------------------------------------------------------------------------- the batched env
+class BatchedEnv:
+    """N crl-bench envs behind one batched-tensor interface (see the module docstring).
+
+    Built by :func:`make_vector_env`; ``vec`` is a gymnasium vector env with ``SAME_STEP``
+    auto-reset over numpy envs (``kind="gymnasium"``) or a ``ManiSkillVectorEnv`` (``kind="maniskill"``).
+    """
+
+    def __init__(self, vec, kind: str, task: str, device: torch.device | str = "cpu"):
+        if kind not in ("gymnasium", "maniskill"):
+            raise ValueError(f"unknown kind {kind!r}; valid: 'gymnasium', 'maniskill'")
+        self._vec, self._kind, self.task = vec, kind, task
+        self.num_envs: int = vec.num_envs
+        self.device = torch.device(device)
+        self.single_observation_space: gym.spaces.Dict = vec.single_observation_space
+        self.single_action_space: gym.spaces.Space = vec.single_action_space
+        self._returns = torch.zeros(self.num_envs, device=self.device)
+        self._lengths = torch.zeros(self.num_envs, dtype=torch.long, device=self.device)
+        self._metric_keys: tuple[str, ...] | None = None
+        self.closed = False
+
+    def reset(self, seed: int | None = None) -> dict[str, torch.Tensor]:
+        """Reset every env (env i seeded ``seed + i``); returns the batched first observations."""
+        if self._kind == "gymnasium":
+            obs, info = self._vec.reset(seed=seed)
+            obs = _obs_to_torch(obs)
+        else:
+            seeds = None if seed is None else [int(seed) + i for i in range(self.num_envs)]
+            obs, info = self._vec.reset(seed=seeds)
+            obs = _clone(obs)
+        self._metric_keys = tuple(k for k in METRIC_KEYS if k in info)
+        self._returns.zero_()
+        self._lengths.zero_()
+        return obs
+
+    def _check_actions(self, actions) -> torch.Tensor:
+        a = torch.as_tensor(actions)
+        if tuple(a.shape) != (self.num_envs,):
+            raise ValueError(f"actions must have shape ({self.num_envs},), got {tuple(a.shape)}")
+        if a.dtype.is_floating_point or a.dtype.is_complex or a.dtype == torch.bool:
+            raise ValueError(f"actions must be integers, got dtype {a.dtype}")
+        n = getattr(self.single_action_space, "n", None)
+        if n is not None and bool(((a < 0) | (a >= int(n))).any()):
+            raise ValueError(f"actions must be in [0, {int(n) - 1}], got {a.tolist()}")
+        return a.long()
+
+    def step(self, actions):
+        """Step every env with ``actions`` (N,) int; finished envs are reset in the same step.
+
+        Returns ``(obs, reward (N,) float32, terminated (N,) bool, truncated (N,) bool, info)``;
+        ``info`` holds ``done_mask``, ``final_obs``, ``final_info``, ``episode`` and the current
+        per-env task info (see the module docstring).
+        """
+        if self._metric_keys is None:
+            raise RuntimeError("call reset() before step()")
+        a = self._check_actions(actions)
+        if self._kind == "gymnasium":
+            obs, reward, term, trunc, info = self._vec.step(a.numpy())
+            obs = _obs_to_torch(obs)
+        else:
+            obs, reward, term, trunc, info = self._vec.step(a.to(self.device))
+            obs = _clone(obs)  # on GPU, rgb can be a view of the camera buffer the next render overwrites
+        reward = torch.as_tensor(reward, device=self.device).reshape(self.num_envs).float()
+        term = torch.as_tensor(term, device=self.device).reshape(self.num_envs).bool()
+        trunc = torch.as_tensor(trunc, device=self.device).reshape(self.num_envs).bool()
+        done = term | trunc
+        finals = gymnasium_finals if self._kind == "gymnasium" else maniskill_finals
+        final_obs, final_info = finals(info, obs, done)
+        out = _batched_info(info, self.num_envs, self.device)
+        out.update(final_obs=final_obs, final_info=final_info, done_mask=done,
+                   episode=self._episode_metrics(reward, done, final_info))
+        return obs, reward, term, trunc, out
+
+    def _episode_metrics(self, reward, done, final_info) -> dict[str, torch.Tensor]:
+        self._returns += reward
+        self._lengths += 1
+        episode = {}
+        for k in self._metric_keys:
+            v = torch.zeros(self.num_envs, device=self.device)
+            if k in final_info:
+                v[done] = final_info[k].to(self.device).reshape(self.num_envs)[done].float()
+            episode[k] = v
+        episode["length"] = self._lengths.float()
+        episode["return"] = self._returns.clone()
+        self._returns[done] = 0.0
+        self._lengths[done] = 0
+        return episode
+
+    def call(self, name: str, *args, **kwargs) -> Any:
+        """Call method ``name`` (or read an attribute) of the unwrapped envs; results batched.
+
+        Tensors and arrays of the per-process envs are concatenated along dim 0 (each is a 1-env
+        batch), numbers are stacked into a tensor, anything else comes back as a list.
+        """
+        if self._kind == "maniskill":
+            attr = getattr(self._vec.unwrapped, name)
+            return attr(*args, **kwargs) if callable(attr) else attr
+        return _batch_results(self._vec.call(name, *args, **kwargs))
+
+    def close(self) -> None:
+        """Close the envs (and worker processes); idempotent."""
+        if not self.closed:
+            self.closed = True
+            self._vec.close()
+
+    def __enter__(self) -> BatchedEnv:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        return f"BatchedEnv(task={self.task!r}, num_envs={self.num_envs}, kind={self._kind!r}, device={self.device})"
+
+
+def _batch_results(results) -> Any:
+    results = list(results)
+    if all(isinstance(r, (torch.Tensor, np.ndarray)) for r in results):
+        ts = [torch.as_tensor(r) for r in results]
+        if all(t.ndim >= 1 for t in ts):
+            return torch.cat(ts, dim=0)
+        return torch.stack(ts)
+    if all(isinstance(r, (bool, int, float, np.number)) for r in results):
+        return torch.as_tensor(results)
+    return results
+
+
+# ---------------------------------------------------------------------------- factory
+def make_vector_env(task: str, num_envs: int, seed: int = 0, backend: str = "auto", split: str | None = None,
+                    **env_kwargs) -> BatchedEnv:
+    """Make ``num_envs`` envs of ``task`` (short name or gym id) as one :class:`BatchedEnv`.
+
+    Args:
+        task: ``explore``, ``pointnav``, ``objectnav``, ``imagenav`` or a registered gym id.
+        num_envs: number of parallel envs (>= 1).
+        seed: the envs are reset once with env i seeded ``seed + i``; call ``reset`` to reseed.
+        backend: ``cpu`` (worker processes; in-process for one env), ``gpu`` (one ``physx_cuda``
+            env) or ``auto`` (``gpu`` when CUDA is available).
+        split: scene split passed to the task (its default when None).
+        **env_kwargs: passed to ``gym.make`` of each env (``image_size``, ``episodes``,
+            ``max_episode_steps``, ...); ``num_envs`` and ``sim_backend`` are set here.
+    """
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; valid backends: {', '.join(BACKENDS)}")
+    if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+        raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
+    num_envs = int(num_envs)
+    bad = [k for k in _RESERVED_KWARGS if k in env_kwargs]
+    if bad:
+        raise ValueError(f"{', '.join(bad)} are set by make_vector_env (use num_envs= and backend=)")
+    env_id = task_id(task)
+    if split is not None:
+        env_kwargs["split"] = split
+    if backend == "auto":
+        backend = "gpu" if torch.cuda.is_available() else "cpu"
+    if backend == "gpu" and not torch.cuda.is_available():
+        raise RuntimeError("backend='gpu' needs CUDA (torch.cuda.is_available() is False); use backend='cpu'")
+
+    if backend == "cpu" and num_envs > 1:
+        fns = [_WorkerEnvFn(env_id, dict(env_kwargs)) for _ in range(num_envs)]
+        vec = _AsyncVectorEnv(fns, shared_memory=False, context="forkserver",
+                              autoreset_mode=AutoresetMode.SAME_STEP)
+        if not getattr(vec, "spaces_from_workers", False):  # a gymnasium without the _check_spaces hook
+            vec.close(terminate=True)
+            raise RuntimeError("this gymnasium version's AsyncVectorEnv does not call _check_spaces")
+        env = BatchedEnv(vec, "gymnasium", env_id, "cpu")
+    else:
+        from mani_skill.vector.wrappers.gymnasium import ManiSkillVectorEnv
+
+        import crl_bench  # noqa: F401  (registration)
+
+        sim = "physx_cuda" if backend == "gpu" else "physx_cpu"
+        base = gym.make(env_id, num_envs=num_envs, sim_backend=sim, **env_kwargs)
+        vec = ManiSkillVectorEnv(base, auto_reset=True, ignore_terminations=False, record_metrics=False)
+        env = BatchedEnv(vec, "maniskill", env_id, vec.device)
+    try:
+        env.reset(seed=seed)
+    except BaseException:
+        env.close()
+        raise
+    return env

@@ -1,0 +1,123 @@
+"""The interface every pretraining method implements, and the SimCLR learner most of them share.
+
+A method sees the frames the exploration policy collects. Per env step it may give an intrinsic
+reward for the frame the agent arrived at (:meth:`Method.intrinsic_reward`, raw; the trainer
+normalises it by the running std of the discounted intrinsic return); after each PPO update it
+trains its representation on the rollout's frames (:meth:`Method.update`); at the end it exports
+one encoder (:meth:`Method.export_encoder`) in the common checkpoint format.
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import torch
+from torch import nn
+
+from crl_bench.augment import SimCLRAugment, SimCLRAugmentConfig
+from crl_bench.models.encoders import Encoder, ProjectionHead, make_encoder
+from crl_bench.profiles import PretrainConfig
+from crl_bench.rl.ppo_math import info_nce
+
+
+def to_float_chw(frames: torch.Tensor) -> torch.Tensor:
+    """uint8 (..., H, W, 3) frames -> float (B, 3, H, W) in [0, 1] (leading dims flattened)."""
+    if frames.dtype != torch.uint8 or frames.shape[-1] != 3:
+        raise ValueError(f"expected uint8 frames (..., H, W, 3), got {tuple(frames.shape)} {frames.dtype}")
+    x = frames.reshape(-1, *frames.shape[-3:])
+    return x.permute(0, 3, 1, 2).float().div_(255.0)
+
+
+class Method:
+    """Base class of the pretraining methods (registered in :data:`crl_bench.methods.METHODS`)."""
+
+    name: ClassVar[str] = "base"
+    uses_policy: ClassVar[bool] = True
+    """False: the trainer explores with uniformly random actions and never updates a policy."""
+    kind: ClassVar[str] = "explore"
+    """explore (pretrains by exploring), weights (loads given weights), downstream (a task agent)."""
+
+    def __init__(self, cfg: PretrainConfig, device: torch.device):
+        self.cfg = cfg
+        self.device = device
+        self.generator = torch.Generator(device="cpu").manual_seed(cfg.seed + 1)
+
+    def intrinsic_reward(self, frames: torch.Tensor, dones: torch.Tensor) -> torch.Tensor:
+        """Raw intrinsic reward (N,) for arriving at ``frames`` (uint8 (N, H, W, 3))."""
+        return torch.zeros(frames.shape[0], device=frames.device)
+
+    def update(self, frames: torch.Tensor, dones: torch.Tensor) -> dict[str, float]:
+        """Train the representation on a rollout's frames (T, N, H, W, 3) uint8; return losses."""
+        return {}
+
+    def export_encoder(self) -> Encoder:
+        """The representation encoder that downstream tasks load frozen."""
+        raise NotImplementedError
+
+    def modules(self) -> dict[str, nn.Module]:
+        """Everything with weights, for checkpoints."""
+        return {}
+
+    def optimizers(self) -> dict[str, torch.optim.Optimizer]:
+        """Every optimiser, for checkpoints."""
+        return {}
+
+    def extra_state(self) -> dict:
+        """Non-module state (counts tables, running statistics) for checkpoints."""
+        return {}
+
+    def load_extra_state(self, state: dict) -> None:
+        """Restore :meth:`extra_state`."""
+
+    def _sample(self, frames: torch.Tensor, n: int) -> torch.Tensor:
+        flat = frames.reshape(-1, *frames.shape[-3:])
+        idx = torch.randint(0, flat.shape[0], (min(n, flat.shape[0]),), generator=self.generator)
+        return to_float_chw(flat[idx].to(self.device))
+
+
+def crl_reward(z1: torch.Tensor, z2: torch.Tensor) -> torch.Tensor:
+    """The CRL reward on given projections: ``1 - z1 . z2`` (projections are L2-normalised)."""
+    return 1.0 - (z1 * z2).sum(dim=-1)
+
+
+class SimCLRLearner(nn.Module):
+    """Encoder + 2-layer projection head trained with InfoNCE on two augmented views."""
+
+    def __init__(self, cfg: PretrainConfig, device: torch.device, generator: torch.Generator):
+        super().__init__()
+        self.cfg = cfg
+        self.encoder = make_encoder(cfg.encoder, cfg.image_size)
+        self.head = ProjectionHead(self.encoder.feature_dim, cfg.projection_hidden, cfg.projection_dim)
+        self.augment = SimCLRAugment(SimCLRAugmentConfig(), out_size=cfg.image_size)
+        self.generator = generator
+        self.to(device)
+        self.optimizer = torch.optim.Adam(list(self.encoder.parameters()) + list(self.head.parameters()),
+                                          lr=cfg.rep_lr)
+
+    def embed_views(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Projections (z1, z2) of two augmented views of float images (B, 3, H, W)."""
+        v1 = self.augment(x, generator=self.generator)
+        v2 = self.augment(x, generator=self.generator)
+        return self.head(self.encoder(v1)), self.head(self.encoder(v2))
+
+    @torch.no_grad()
+    def view_dissimilarity(self, x: torch.Tensor) -> torch.Tensor:
+        """CRL's reward: 1 - sim(z1, z2) per image (the InfoNCE numerator only)."""
+        return crl_reward(*self.embed_views(x))
+
+    def loss(self, x: torch.Tensor) -> torch.Tensor:
+        """InfoNCE over the batch."""
+        z1, z2 = self.embed_views(x)
+        return info_nce(z1, z2, self.cfg.temperature)
+
+    def fit(self, method: Method, frames: torch.Tensor) -> float:
+        """``rep_updates`` InfoNCE steps on batches drawn from ``frames``; mean loss."""
+        self.train()
+        losses = []
+        for _ in range(self.cfg.rep_updates):
+            loss = self.loss(method._sample(frames, self.cfg.rep_batch_size))
+            self.optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            self.optimizer.step()
+            losses.append(float(loss.detach()))
+        return sum(losses) / len(losses)

@@ -1,0 +1,323 @@
+"""The habitat-style recurrent actor-critic used by every PPO agent (SPEC section 5).
+
+Architecture (as habitat-baselines' ``PointNavResNetNet``, with our goal sensors)::
+
+    rgb (N, H, W, 3) uint8 --/255, channels first--> encoder --> Linear + ReLU (visual fc, 512)
+    imagegoal (N, H, W, 3) --> the SAME encoder (shared weights) --> its own Linear + ReLU (512)
+    pointgoal (rho, phi)   --> (rho, cos phi, sin phi) --> Linear (32)
+    objectgoal (N, 1)      --> Embedding(num_categories, 32)
+    previous action        --> Embedding(num_actions + 1, 32); index ``num_actions`` = "none"
+    concat --> 1-layer LSTM(hidden_size) --> actor Linear(num_actions) (Categorical)
+                                         --> critic Linear(1)
+
+Recurrent state: a tuple ``(h, c)`` of two tensors shaped ``(1, B, hidden_size)`` (the layout of
+``nn.LSTM``; the env dimension is dim 1). :class:`crl_bench.rl.storage.RolloutStorage` stores it as
+such a tuple.
+
+Episode starts: wherever ``episode_starts[i]`` is true, the state of env ``i`` is multiplied by
+zero and its previous action replaced by the "none" index *before* the step, so callers simply pass
+the raw state and last action and the flag ``done`` of the previous step.
+
+Frozen encoder (``freeze_encoder=True``, the downstream protocol): the encoder's parameters have
+``requires_grad=False``, it stays in eval mode whatever :meth:`ActorCritic.train` is called with,
+and its features are computed under ``torch.no_grad()``.
+
+Feature cache (fast path): :meth:`ActorCritic.features` returns the encoder outputs of an
+observation batch as ``{"_features": (B, F)}`` (plus ``"_imagegoal_features"`` for ImageNav). Any
+observation dict that carries these keys skips the encoder (``rgb`` / ``imagegoal`` may then be
+absent). With a frozen encoder this lets a trainer store ``F``-dim features in its rollout buffer
+instead of images; with a trainable encoder such cached features are treated as constants.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn as nn
+from torch.distributions import Categorical
+
+__all__ = ["ActorCritic", "GOAL_KEYS", "FEATURES_KEY", "IMAGEGOAL_FEATURES_KEY", "State"]
+
+#: The goal sensors the policy understands (``None`` = no goal, e.g. exploration).
+GOAL_KEYS = ("pointgoal_with_gps_compass", "objectgoal", "imagegoal")
+#: Observation key of precomputed encoder features of ``rgb`` (``(B, encoder.feature_dim)``).
+FEATURES_KEY = "_features"
+#: Observation key of precomputed encoder features of ``imagegoal``.
+IMAGEGOAL_FEATURES_KEY = "_imagegoal_features"
+
+#: The LSTM state ``(h, c)``, each ``(1, B, hidden_size)``.
+State = tuple[torch.Tensor, torch.Tensor]
+
+
+def _require(obs: dict, key: str, why: str) -> torch.Tensor:
+    if key not in obs:
+        raise ValueError(f"observation is missing required key {key!r} ({why}); got keys {sorted(obs)}")
+    return obs[key]
+
+
+def _to_image(x: torch.Tensor) -> torch.Tensor:
+    """``(B, H, W, 3)`` values in [0, 255] (uint8 normally) -> float ``(B, 3, H, W)`` in [0, 1]."""
+    if x.ndim != 4 or x.shape[-1] != 3:
+        raise ValueError(f"expected channels-last images (B, H, W, 3); got {tuple(x.shape)}")
+    return x.permute(0, 3, 1, 2).float() / 255.0
+
+
+class ActorCritic(nn.Module):
+    """Recurrent (LSTM) actor-critic over RGB plus an optional goal sensor.
+
+    Args:
+        encoder: a visual encoder (``crl_bench.models.encoders``): float ``(B, 3, H, W)`` in
+            [0, 1] -> ``(B, encoder.feature_dim)``.
+        goal: one of :data:`GOAL_KEYS` or ``None``.
+        num_actions: size of the discrete action space (6 for our navigation tasks).
+        hidden_size: LSTM hidden size (512 as habitat).
+        num_categories: number of ObjectNav goal categories (17).
+        freeze_encoder: freeze the encoder (see the module docstring).
+        visual_size: output of the visual fc (and of the image-goal fc); default ``hidden_size``
+            (habitat: 512).
+        embed_size: size of the goal and previous-action embeddings (32 as habitat).
+
+    Attributes:
+        encoder, visual_fc, goal_fc (ImageNav), goal_embed (PointNav: Linear(3, 32); ObjectNav:
+        Embedding), prev_action_embed, rnn (``nn.LSTM``), actor, critic; ``none_action`` is the
+        previous-action index meaning "no previous action" (= ``num_actions``).
+    """
+
+    def __init__(
+        self,
+        encoder: nn.Module,
+        goal: str | None,
+        num_actions: int = 6,
+        hidden_size: int = 512,
+        num_categories: int = 17,
+        freeze_encoder: bool = False,
+        *,
+        visual_size: int | None = None,
+        embed_size: int = 32,
+    ):
+        super().__init__()
+        if goal is not None and goal not in GOAL_KEYS:
+            raise ValueError(f"unknown goal {goal!r}; valid goals: {', '.join(GOAL_KEYS)} or None")
+        feature_dim = int(getattr(encoder, "feature_dim", 0))
+        if feature_dim <= 0:
+            raise ValueError("encoder must expose a positive .feature_dim")
+        self.goal = goal
+        self.num_actions = int(num_actions)
+        self.hidden_size = int(hidden_size)
+        self.num_categories = int(num_categories)
+        self.freeze_encoder = bool(freeze_encoder)
+        self.none_action = self.num_actions
+        visual_size = self.hidden_size if visual_size is None else int(visual_size)
+
+        self.encoder = encoder
+        self.visual_fc = nn.Sequential(nn.Linear(feature_dim, visual_size), nn.ReLU(inplace=True))
+        in_dim = visual_size + embed_size
+        self.goal_fc: nn.Module | None = None
+        self.goal_embed: nn.Module | None = None
+        if goal == "imagegoal":
+            self.goal_fc = nn.Sequential(nn.Linear(feature_dim, visual_size), nn.ReLU(inplace=True))
+            in_dim += visual_size
+        elif goal == "pointgoal_with_gps_compass":
+            self.goal_embed = nn.Linear(3, embed_size)
+            in_dim += embed_size
+        elif goal == "objectgoal":
+            self.goal_embed = nn.Embedding(self.num_categories, embed_size)
+            in_dim += embed_size
+        self.prev_action_embed = nn.Embedding(self.num_actions + 1, embed_size)
+        self.rnn = nn.LSTM(in_dim, self.hidden_size, num_layers=1)
+        self.actor = nn.Linear(self.hidden_size, self.num_actions)
+        self.critic = nn.Linear(self.hidden_size, 1)
+        self._init_weights()
+
+        if self.freeze_encoder:
+            for p in self.encoder.parameters():
+                p.requires_grad_(False)
+            self.encoder.eval()
+
+    def _init_weights(self) -> None:
+        """habitat-baselines' initialisation: orthogonal LSTM/heads, zero biases, small actor gain."""
+        for name, p in self.rnn.named_parameters():
+            if "weight" in name:
+                nn.init.orthogonal_(p)
+            else:
+                nn.init.zeros_(p)
+        nn.init.orthogonal_(self.actor.weight, gain=0.01)
+        nn.init.zeros_(self.actor.bias)
+        nn.init.orthogonal_(self.critic.weight)
+        nn.init.zeros_(self.critic.bias)
+
+    def train(self, mode: bool = True) -> ActorCritic:
+        """As ``nn.Module.train``, but a frozen encoder always stays in eval mode."""
+        super().train(mode)
+        if self.freeze_encoder:
+            self.encoder.eval()
+        return self
+
+    # ------------------------------------------------------------------ state
+
+    def initial_state(self, batch_size: int, device: torch.device | str | None = None) -> State:
+        """Zero LSTM state ``(h, c)``, each ``(1, batch_size, hidden_size)``, on the policy's device."""
+        if device is None:
+            device = self.actor.weight.device
+        shape = (1, int(batch_size), self.hidden_size)
+        return (torch.zeros(shape, device=device), torch.zeros(shape, device=device))
+
+    # --------------------------------------------------------------- features
+
+    def _encode(self, images: torch.Tensor) -> torch.Tensor:
+        x = _to_image(images)
+        if self.freeze_encoder:
+            with torch.no_grad():
+                return self.encoder(x)
+        return self.encoder(x)
+
+    def features(self, obs: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """Encoder outputs of a flat batch: ``{"_features": (B, F)}`` (+ ``"_imagegoal_features"``).
+
+        Keys already present in ``obs`` are passed through unchanged. Merge the result into an
+        observation dict to skip the encoder on later calls (the feature-cache fast path).
+        """
+        out = {}
+        if FEATURES_KEY in obs:
+            out[FEATURES_KEY] = obs[FEATURES_KEY]
+        else:
+            out[FEATURES_KEY] = self._encode(_require(obs, "rgb", "the agent's RGB view"))
+        if self.goal == "imagegoal":
+            if IMAGEGOAL_FEATURES_KEY in obs:
+                out[IMAGEGOAL_FEATURES_KEY] = obs[IMAGEGOAL_FEATURES_KEY]
+            else:
+                out[IMAGEGOAL_FEATURES_KEY] = self._encode(_require(obs, "imagegoal", "goal of this policy"))
+        return out
+
+    def _embed_obs(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        """Flat ``(B, ...)`` observations -> ``(B, visual_size [+ goal])`` non-recurrent input part."""
+        if self.goal is not None and self.goal != "imagegoal":
+            _require(obs, self.goal, "goal of this policy")
+        feats = self.features(obs)
+        parts = [self.visual_fc(feats[FEATURES_KEY])]
+        if self.goal == "imagegoal":
+            parts.append(self.goal_fc(feats[IMAGEGOAL_FEATURES_KEY]))
+        elif self.goal == "pointgoal_with_gps_compass":
+            g = obs[self.goal].float().reshape(-1, 2)
+            rho, phi = g[:, 0], g[:, 1]
+            parts.append(self.goal_embed(torch.stack([rho, torch.cos(phi), torch.sin(phi)], dim=-1)))
+        elif self.goal == "objectgoal":
+            cat = obs[self.goal].long().reshape(-1)
+            if cat.numel() and (int(cat.min()) < 0 or int(cat.max()) >= self.num_categories):
+                raise ValueError(
+                    f"objectgoal indices must be in [0, {self.num_categories}); got min {int(cat.min())}, "
+                    f"max {int(cat.max())}"
+                )
+            parts.append(self.goal_embed(cat))
+        return torch.cat(parts, dim=-1)
+
+    def _prev_action_embedding(self, prev_actions: torch.Tensor, episode_starts: torch.Tensor) -> torch.Tensor:
+        prev = prev_actions.to(episode_starts.device).long()
+        prev = torch.where(episode_starts.bool(), torch.full_like(prev, self.none_action), prev)
+        return self.prev_action_embed(prev)
+
+    # ---------------------------------------------------------------- forward
+
+    def forward(
+        self,
+        obs: dict[str, torch.Tensor],
+        state: State,
+        prev_actions: torch.Tensor,
+        episode_starts: torch.Tensor,
+    ) -> tuple[Categorical, torch.Tensor, State]:
+        """One step for N envs, with gradients: ``(Categorical over (N, A), values (N,), new_state)``.
+
+        Args:
+            obs: dict of ``(N, ...)`` tensors (``rgb`` or ``_features``, plus the goal key).
+            state: ``(h, c)``, each ``(1, N, hidden_size)``.
+            prev_actions: ``(N,)`` int, the action taken at the previous step (ignored where
+                ``episode_starts``).
+            episode_starts: ``(N,)`` bool, this observation is the first of a new episode.
+        """
+        starts = episode_starts.to(device=self.actor.weight.device).bool().reshape(-1)
+        x = torch.cat([self._embed_obs(obs), self._prev_action_embedding(prev_actions.reshape(-1), starts)], dim=-1)
+        keep = (~starts).float().view(1, -1, 1)
+        h, c = state
+        out, (h, c) = self.rnn(x.unsqueeze(0), (h * keep, c * keep))
+        out = out.squeeze(0)
+        return Categorical(logits=self.actor(out)), self.critic(out).squeeze(-1), (h, c)
+
+    @torch.no_grad()
+    def act(
+        self,
+        obs: dict[str, torch.Tensor],
+        state: State,
+        prev_actions: torch.Tensor,
+        episode_starts: torch.Tensor,
+        deterministic: bool = False,
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, State]:
+        """Sample (or, with ``deterministic``, take the argmax) action for one step, without grads.
+
+        Shapes as :meth:`forward`. Returns ``(actions (N,) int64, log_probs (N,), values (N,),
+        new_state)``.
+        """
+        dist, values, new_state = self(obs, state, prev_actions, episode_starts)
+        actions = dist.probs.argmax(dim=-1) if deterministic else dist.sample()
+        return actions, dist.log_prob(actions), values, new_state
+
+    @torch.no_grad()
+    def get_value(
+        self,
+        obs: dict[str, torch.Tensor],
+        state: State,
+        prev_actions: torch.Tensor,
+        episode_starts: torch.Tensor,
+    ) -> torch.Tensor:
+        """Critic value ``(N,)`` of one step (no grads); e.g. the bootstrap value after a rollout."""
+        return self(obs, state, prev_actions, episode_starts)[1]
+
+    def evaluate_actions(
+        self,
+        obs_seq: dict[str, torch.Tensor],
+        state0: State,
+        prev_actions_seq: torch.Tensor,
+        episode_starts_seq: torch.Tensor,
+        actions_seq: torch.Tensor,
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Log-probs, entropies and values of ``actions_seq`` over whole ``(T, B)`` sequences.
+
+        The encoder and embeddings run once over all ``T * B`` frames; the LSTM then runs from
+        ``state0`` (each ``(1, B, hidden)``) over time, zeroing the state of env ``b`` before step
+        ``t`` wherever ``episode_starts_seq[t, b]``, exactly as stepping :meth:`forward` would
+        (stretches with no start in any env run as one cuDNN call).
+
+        Args:
+            obs_seq: dict of ``(T, B, ...)`` tensors.
+            state0: the LSTM state before step 0.
+            prev_actions_seq, episode_starts_seq, actions_seq: ``(T, B)``.
+
+        Returns:
+            ``(log_probs, entropy, values)``, each ``(T, B)``, with gradients.
+        """
+        num_steps, batch = actions_seq.shape[:2]
+        flat = {k: v.reshape(num_steps * batch, *v.shape[2:]) for k, v in obs_seq.items()}
+        starts = episode_starts_seq.to(device=self.actor.weight.device).bool().reshape(num_steps, batch)
+        x = torch.cat(
+            [
+                self._embed_obs(flat),
+                self._prev_action_embedding(prev_actions_seq.reshape(-1), starts.reshape(-1)),
+            ],
+            dim=-1,
+        ).view(num_steps, batch, -1)
+
+        # Split time at every step where some env starts an episode; run each stretch at once.
+        inner = (starts[1:].any(dim=1).nonzero().flatten() + 1).tolist()  # one device sync
+        cuts = [0, *inner, num_steps]
+        h, c = state0
+        outs = []
+        for a, b in zip(cuts[:-1], cuts[1:]):
+            keep = (~starts[a]).float().view(1, -1, 1)
+            out, (h, c) = self.rnn(x[a:b], (h * keep, c * keep))
+            outs.append(out)
+        out = torch.cat(outs, dim=0).reshape(num_steps * batch, -1)
+
+        dist = Categorical(logits=self.actor(out))
+        actions = actions_seq.reshape(-1).to(out.device).long()
+        log_probs = dist.log_prob(actions).view(num_steps, batch)
+        entropy = dist.entropy().view(num_steps, batch)
+        values = self.critic(out).view(num_steps, batch)
+        return log_probs, entropy, values

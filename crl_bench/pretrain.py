@@ -1,0 +1,78 @@
+"""``crl-bench pretrain``: run a pretraining method and write its encoder checkpoint.
+
+A run directory holds ``config.json``, ``metrics.csv`` (one row per update: frames, frames/s,
+reward, losses, tiles explored per finished episode, ...), ``checkpoint/state.safetensors``
+(atomic, every ``checkpoint_every`` updates; ``--resume`` continues from it) and, when the run
+finishes, ``encoder/encoder.safetensors`` + ``encoder/manifest.json`` (the common format every
+downstream task loads).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import torch
+
+from crl_bench.checkpoint import save_encoder
+from crl_bench.methods import method_class
+from crl_bench.models.encoders import make_encoder
+from crl_bench.models.policy import ActorCritic
+from crl_bench.profiles import PretrainConfig
+from crl_bench.rl.trainer import PPOTrainer, resolve_device
+
+GOAL_KEY = {"pointnav": "pointgoal_with_gps_compass", "objectnav": "objectgoal", "imagenav": "imagegoal",
+            "explore": None}
+"""The goal observation each task's policy consumes."""
+
+
+def set_learner_threads() -> None:
+    """Torch threads for the learning process: the env workers and lavapipe get the other cores."""
+    if not torch.cuda.is_available():
+        torch.set_num_threads(max(1, min(2, (os.cpu_count() or 2))))
+
+
+def run_pretraining(cfg: PretrainConfig, out: Path, resume: bool = False, weights: str | None = None,
+                    progress: bool = True, stop_after: int | None = None) -> dict:
+    """Pretrain ``cfg.method``; returns a summary (``encoder_dir`` set once the run finished)."""
+    from crl_bench.envs.vector import make_vector_env
+
+    out = Path(out)
+    device = resolve_device(cfg.device)
+    torch.manual_seed(cfg.seed)
+    set_learner_threads()
+    cls = method_class(cfg.method)
+    if cls.kind == "weights":
+        method = cls(cfg, device, weights=weights)
+        return _export(method, cfg, out, frames=0)
+    method = cls(cfg, device)
+    task = getattr(cls, "task", cfg.task)
+    split = "train" if cls.kind == "downstream" else cfg.split
+    env_kwargs = {"max_episode_steps": cfg.max_episode_steps, "image_size": cfg.image_size}
+    if task != "explore":
+        env_kwargs["episodes"] = "random"  # downstream training draws fresh episodes in the train houses
+    envs = make_vector_env(task, cfg.num_envs, seed=cfg.seed, backend=cfg.backend, split=split, **env_kwargs)
+    try:
+        policy = None
+        if cls.uses_policy:
+            enc_name = cfg.encoder if cls.kind == "downstream" else cfg.policy_encoder
+            policy = ActorCritic(make_encoder(enc_name, cfg.image_size), GOAL_KEY[task],
+                                 hidden_size=cfg.hidden_size).to(device)
+            if cls.kind == "downstream":
+                method.policy = policy
+        trainer = PPOTrainer(cfg, envs, policy, method, out, intrinsic=cls.kind == "explore", device=device)
+        summary = trainer.train(resume=resume, progress=progress, stop_after=stop_after)
+    finally:
+        envs.close()
+    if summary["finished"]:
+        summary.update(_export(method, cfg, out, frames=summary["frames"]))
+    return summary
+
+
+def _export(method, cfg: PretrainConfig, out: Path, frames: int) -> dict:
+    from dataclasses import asdict
+
+    enc_dir = out / "encoder"
+    save_encoder(enc_dir, method.export_encoder().cpu(),
+                 {"method": cfg.method, "config": asdict(cfg), "frames_seen": int(frames)})
+    return {"encoder_dir": str(enc_dir), "frames": frames}

@@ -1,0 +1,135 @@
+"""Scale profiles of representation pretraining: every default is defined once, here.
+
+:class:`PretrainConfig`'s field defaults are the paper's settings (SPEC sections 4-6); the
+``smoke`` and ``small`` profiles list only what they change. ``paper`` is the defaults.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+
+@dataclass(frozen=True)
+class PretrainConfig:
+    """Representation pretraining by exploration (``crl-bench pretrain``)."""
+
+    method: str = "crl"
+    """Pretraining method (a name in ``crl_bench.methods.METHODS``)."""
+    task: str = "explore"
+    """Environment explored (reward-free)."""
+    split: str = "pretrain"
+    """Scene split explored."""
+    seed: int = 0
+    """Seed of envs, networks and augmentations."""
+    # --- data collection
+    num_envs: int = 16
+    """Parallel environments (processes on CPU, sub-scenes on GPU)."""
+    image_size: int = 128
+    """RGB observation size (the authors' code; the paper's text says 256)."""
+    max_episode_steps: int = 500
+    """Steps before an exploration episode ends and the agent moves to a new house."""
+    total_frames: int = 10_000_000
+    """Environment frames collected over the run."""
+    backend: str = "auto"
+    """Env backend: cpu (processes), gpu (ManiSkill physx_cuda), auto."""
+    # --- policy (PPO with an LSTM, habitat's defaults)
+    policy_encoder: str = "resnet18_gn"
+    """Visual encoder of the exploration policy (trained by PPO, separate from the representation)."""
+    hidden_size: int = 512
+    """LSTM hidden size of the policy."""
+    rollout_steps: int = 128
+    """Steps per env per PPO rollout."""
+    ppo_epochs: int = 4
+    """PPO epochs per rollout."""
+    num_minibatches: int = 2
+    """Minibatches per epoch (split over envs: whole sequences for the LSTM)."""
+    lr: float = 2.5e-4
+    """Policy Adam learning rate (the paper's "0.0025" read as habitat's 2.5e-4)."""
+    adam_eps: float = 1e-5
+    """Adam epsilon of the policy optimiser."""
+    gamma: float = 0.99
+    """Discount."""
+    gae_lambda: float = 0.95
+    """GAE lambda (habitat's tau)."""
+    clip_coef: float = 0.2
+    """PPO clip range."""
+    entropy_coef: float = 0.01
+    """Entropy bonus coefficient."""
+    value_coef: float = 0.5
+    """Value loss coefficient."""
+    max_grad_norm: float = 0.5
+    """Gradient norm clip."""
+    # --- representation (SimCLR)
+    encoder: str = "resnet50_gn"
+    """Representation encoder architecture (``crl_bench.models.encoders.ENCODERS``)."""
+    projection_hidden: int = 256
+    """Hidden width of the 2-layer projection head."""
+    projection_dim: int = 128
+    """Output size of the projection head (L2-normalised)."""
+    temperature: float = 0.07
+    """InfoNCE temperature."""
+    rep_lr: float = 1e-4
+    """Representation Adam learning rate (the paper; the authors' code 1e-5)."""
+    rep_updates: int = 5
+    """Representation updates per PPO update (the authors' code)."""
+    rep_batch_size: int = 256
+    """Frames per representation update."""
+    reward_norm: bool = True
+    """Divide intrinsic rewards by the running std of the discounted intrinsic return."""
+    # --- baselines
+    counts_beta: float = 0.01
+    """Count bonus scale beta / sqrt(n) (Tang et al. 2017)."""
+    counts_bits: int = 64
+    """SimHash code length k."""
+    counts_code_dim: int = 64
+    """Size of the learned binary code layer the SimHash projects."""
+    rnd_feature_dim: int = 512
+    """Output size of RND's target and predictor networks."""
+    rnd_init_steps: int = 128
+    """Random-agent steps per env that initialise RND's observation statistics."""
+    atc_k: int = 3
+    """ATC temporal offset: the positive is k steps later in the same episode."""
+    atc_tau: float = 0.01
+    """ATC momentum (EMA) rate of the target encoder."""
+    atc_lr: float = 1e-3
+    """ATC learning rate."""
+    # --- bookkeeping
+    checkpoint_every: int = 10
+    """Updates between atomic checkpoints."""
+    log_every: int = 1
+    """Updates between metric rows."""
+    device: str = "auto"
+    """Torch device for learning: cpu, cuda, auto."""
+    wandb: bool = False
+    """Also log to wandb (offline mode unless WANDB_MODE is set)."""
+    extra: dict = field(default_factory=dict)
+    """Free-form notes stored in the manifest."""
+
+    def replace(self, **changes) -> PretrainConfig:
+        """A copy with some fields changed (unknown field names raise)."""
+        return dataclasses.replace(self, **changes)
+
+
+PROFILES: dict[str, PretrainConfig] = {
+    "smoke": PretrainConfig(
+        num_envs=1, image_size=64, max_episode_steps=24, total_frames=64, backend="cpu",
+        policy_encoder="small_cnn", hidden_size=64, rollout_steps=16, ppo_epochs=1, num_minibatches=1,
+        encoder="small_cnn", projection_hidden=64, rep_updates=1, rep_batch_size=16,
+        rnd_feature_dim=64, rnd_init_steps=8, checkpoint_every=2, device="cpu",
+    ),
+    "small": PretrainConfig(
+        num_envs=2, image_size=64, max_episode_steps=250, total_frames=60_000, backend="cpu",
+        policy_encoder="small_cnn", hidden_size=256, rollout_steps=128, ppo_epochs=4, num_minibatches=2,
+        encoder="small_cnn", rep_updates=5, rep_batch_size=128, checkpoint_every=10, device="cpu",
+    ),
+    "paper": PretrainConfig(),
+}
+"""The scale profiles: ``smoke`` (seconds, tests), ``small`` (a 2-core CPU), ``paper`` (GPUs)."""
+
+
+def get_profile(name: str, **overrides) -> PretrainConfig:
+    """A profile by name with field overrides; ValueError naming the valid profiles."""
+    if name not in PROFILES:
+        raise ValueError(f"unknown profile {name!r}; valid profiles: {', '.join(PROFILES)}")
+    return PROFILES[name].replace(**overrides)

@@ -1,0 +1,311 @@
+"""PPO with an LSTM policy over batched envs, shared by pretraining and downstream training.
+
+One update: collect ``rollout_steps`` steps from every env (the reward is the method's intrinsic
+reward, normalised by the running std of the discounted intrinsic return, or the task's reward);
+compute GAE with bootstrap on truncation; run PPO epochs over minibatches of whole env sequences;
+let the method train its representation on the rollout's frames; log; checkpoint atomically
+every ``checkpoint_every`` updates. ``resume=True`` continues from the last checkpoint with the
+same frame count. The math (GAE, losses, normalisers) lives in :mod:`crl_bench.rl.ppo_math`.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+import torch
+from torch import nn
+from tqdm import tqdm
+
+from crl_bench.checkpoint import CheckpointError, load_state, save_state
+from crl_bench.envs.vector import BatchedEnv
+from crl_bench.methods.base import Method
+from crl_bench.models.policy import ActorCritic
+from crl_bench.profiles import PretrainConfig
+from crl_bench.rl.ppo_math import DiscountedReturnNormalizer, ppo_losses
+from crl_bench.rl.storage import RolloutStorage, obs_spec_from_batch
+
+CHECKPOINT = "checkpoint/state.safetensors"
+
+
+class NonFiniteError(RuntimeError):
+    """A loss or reward became NaN/inf; the message names it and the last good checkpoint."""
+
+
+def resolve_device(name: str) -> torch.device:
+    """``auto`` -> cuda when available, else cpu."""
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    return torch.device(name)
+
+
+class PPOTrainer:
+    """Trains ``policy`` on ``envs`` with PPO; ``method`` supplies intrinsic rewards (or None).
+
+    Args:
+        cfg: the run's settings (PPO fields of :class:`PretrainConfig`).
+        envs: batched envs (:func:`crl_bench.envs.vector.make_vector_env`).
+        policy: the actor-critic (None: uniform random actions and no PPO, e.g. ``random``).
+        method: the pretraining method (None for purely extrinsic downstream training).
+        run_dir: where ``metrics.csv``, ``config.json`` and the checkpoint go.
+        intrinsic: reward from ``method.intrinsic_reward`` (True) or the envs' reward (False).
+    """
+
+    def __init__(self, cfg: PretrainConfig, envs: BatchedEnv, policy: ActorCritic | None, method: Method | None,
+                 run_dir: Path, intrinsic: bool = True, device: torch.device | None = None):
+        self.cfg, self.envs, self.policy, self.method = cfg, envs, policy, method
+        self.run_dir = Path(run_dir)
+        self.intrinsic = intrinsic
+        self.device = device or resolve_device(cfg.device)
+        self.num_envs = envs.num_envs
+        self.frames_per_update = cfg.rollout_steps * self.num_envs
+        self.num_updates = math.ceil(cfg.total_frames / self.frames_per_update)
+        self.optimizer = (torch.optim.Adam([p for p in policy.parameters() if p.requires_grad], lr=cfg.lr,
+                                           eps=cfg.adam_eps) if policy is not None else None)
+        self.reward_norm = DiscountedReturnNormalizer(self.num_envs, gamma=cfg.gamma)
+        self.generator = torch.Generator().manual_seed(cfg.seed)
+        self.update_idx = 0
+        self.frames = 0
+        self.metrics_path = self.run_dir / "metrics.csv"
+
+    # ------------------------------------------------------------------ main loop
+    def train(self, resume: bool = False, progress: bool = True, stop_after: int | None = None) -> dict:
+        """Run to ``cfg.total_frames`` (or ``stop_after`` more updates, to simulate a kill)."""
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        (self.run_dir / "config.json").write_text(json.dumps(asdict(self.cfg), indent=2))
+        if resume and (self.run_dir / CHECKPOINT).exists():
+            self.load_checkpoint()
+        obs = self.envs.reset(seed=self.cfg.seed + 1000 * self.update_idx)
+        if self.method is not None and getattr(self.method, "needs_warmup", False):
+            obs = self._warmup(obs)
+        storage = RolloutStorage(self.cfg.rollout_steps, self.num_envs, obs_spec_from_batch(obs),
+                                 hidden_size=self.policy.hidden_size if self.policy else 1, device=self.device)
+        storage.reset(obs, self.policy.initial_state(self.num_envs) if self.policy else None)
+        bar = tqdm(total=self.num_updates, initial=self.update_idx, disable=not progress, unit="update",
+                   desc=f"{self.cfg.method} {self.envs.task}")
+        done_updates = 0
+        while self.update_idx < self.num_updates:
+            t0 = time.perf_counter()
+            episodes, reward_mean, timing = self.collect(storage)
+            t1 = time.perf_counter()
+            logs = self.update_policy(storage) if self.policy is not None else {}
+            if self.method is not None:
+                logs.update(self.method.update(storage.obs["rgb"], storage.dones))
+            self._check_finite(logs)
+            storage.after_update()
+            t2 = time.perf_counter()
+            self.update_idx += 1
+            self.frames += self.frames_per_update
+            row = {"update": self.update_idx, "frames": self.frames, "reward": reward_mean,
+                   "fps": self.frames_per_update / (t2 - t0), "collect_s": t1 - t0, "learn_s": t2 - t1,
+                   **timing, **{f"episode_{k}": v for k, v in episodes.items()}, **logs}
+            self._log(row)
+            bar.update(1)
+            bar.set_postfix({k: f"{row[k]:.3g}" for k in ("fps", "reward", "contrastive_loss",
+                                                             "episode_tiles_visited", "episode_softspl")
+                             if k in row and row[k] == row[k]})
+            if self.update_idx % self.cfg.checkpoint_every == 0 or self.update_idx == self.num_updates:
+                self.save_checkpoint()
+            done_updates += 1
+            if stop_after is not None and done_updates >= stop_after:
+                break
+        bar.close()
+        return {"updates": self.update_idx, "frames": self.frames, "finished": self.update_idx >= self.num_updates}
+
+    # ------------------------------------------------------------------ rollout
+    @torch.no_grad()
+    def collect(self, storage: RolloutStorage) -> tuple[dict, float, dict]:
+        """Fill ``storage`` with one rollout; return finished-episode means, mean reward, timings."""
+        finished: dict[str, list[float]] = {}
+        rewards = []
+        t_env = t_reward = 0.0
+        for _ in range(self.cfg.rollout_steps):
+            obs, state, prev_actions, starts = storage.step_inputs()
+            if self.policy is not None:
+                actions, log_probs, values, new_state = self.policy.act(obs, state, prev_actions, starts)
+            else:
+                actions = torch.randint(0, self.envs.single_action_space.n, (self.num_envs,), generator=self.generator)
+                log_probs = values = torch.zeros(self.num_envs)
+                new_state = state
+            t = time.perf_counter()
+            next_obs, env_reward, term, trunc, info = self.envs.step(actions.cpu())
+            t_env += time.perf_counter() - t
+            done = info["done_mask"]
+            t = time.perf_counter()
+            if self.intrinsic and self.method is not None and self.policy is not None:
+                arrived = torch.where(done[:, None, None, None], info["final_obs"]["rgb"], next_obs["rgb"])
+                raw = self.method.intrinsic_reward(arrived, done).float().cpu()
+                reward = self.reward_norm(raw, done) if self.cfg.reward_norm else raw
+                rewards.append(float(raw.mean()))
+            else:
+                reward = env_reward
+                rewards.append(float(env_reward.mean()))
+            t_reward += time.perf_counter() - t
+            bootstrap = None if self.policy is not None else torch.zeros(self.num_envs)
+            if self.policy is not None and bool(trunc.any()):
+                # value of the final observation, with the state that saw it (bootstrap on truncation)
+                bootstrap = self.policy.get_value(_to(info["final_obs"], self.device), new_state,
+                                                  actions.to(self.device), torch.zeros_like(done).to(self.device))
+            storage.insert(_to(next_obs, self.device), new_state, actions, log_probs, values, reward, done,
+                           trunc, bootstrap)
+            for k, v in info["episode"].items():
+                if bool(done.any()):
+                    finished.setdefault(k, []).extend(v[done].float().tolist())
+        means = {k: sum(v) / len(v) for k, v in finished.items() if v}
+        return means, sum(rewards) / len(rewards), {"env_s": t_env, "reward_s": t_reward}
+
+    def _warmup(self, obs: dict) -> dict:
+        """Random-agent steps whose frames initialise a method's observation statistics (RND)."""
+        frames = [obs["rgb"]]
+        for _ in range(self.cfg.rnd_init_steps):
+            actions = torch.randint(0, self.envs.single_action_space.n, (self.num_envs,), generator=self.generator)
+            obs, _, _, _, _ = self.envs.step(actions)
+            frames.append(obs["rgb"])
+        self.method.observe_warmup(torch.stack(frames))
+        return obs
+
+    # ------------------------------------------------------------------ PPO update
+    def update_policy(self, storage: RolloutStorage) -> dict[str, float]:
+        """PPO epochs over minibatches of whole env sequences."""
+        cfg = self.cfg
+        obs, state, prev_actions, starts = storage.step_inputs()
+        with torch.no_grad():
+            next_value = self.policy.get_value(obs, state, prev_actions, starts)
+        advantages, returns = storage.compute_gae(next_value, cfg.gamma, cfg.gae_lambda)
+        self.policy.train()
+        sums: dict[str, float] = {}
+        count = 0
+        for _ in range(cfg.ppo_epochs):
+            for mb in storage.recurrent_minibatches(advantages, returns, min(cfg.num_minibatches, self.num_envs),
+                                                    generator=self.generator):
+                log_probs, entropy, values = self.policy.evaluate_actions(
+                    mb["obs"], mb["state0"], mb["prev_actions"], mb["episode_starts"], mb["actions"])
+                losses = ppo_losses(log_probs, mb["log_probs"], mb["advantages"], values, mb["values"],
+                                    mb["returns"], entropy, clip_coef=cfg.clip_coef, value_clip=True,
+                                    normalize_advantages=True)
+                loss = (losses["policy_loss"] + cfg.value_coef * losses["value_loss"]
+                        - cfg.entropy_coef * losses["entropy"])
+                if not torch.isfinite(loss):
+                    raise NonFiniteError(f"PPO loss is {float(loss.detach())} at update {self.update_idx + 1}; "
+                                         f"{self._last_good()}")
+                self.optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                nn.utils.clip_grad_norm_(self.policy.parameters(), cfg.max_grad_norm)
+                self.optimizer.step()
+                for k, v in losses.items():
+                    sums[k] = sums.get(k, 0.0) + float(v.detach())
+                count += 1
+        self.policy.eval()
+        return {k: v / count for k, v in sums.items()}
+
+    # ------------------------------------------------------------------ bookkeeping
+    def _check_finite(self, logs: dict) -> None:
+        for k, v in logs.items():
+            if isinstance(v, float) and not math.isfinite(v):
+                raise NonFiniteError(f"{k} is {v} at update {self.update_idx + 1}; {self._last_good()}")
+
+    def _last_good(self) -> str:
+        path = self.run_dir / CHECKPOINT
+        return (f"the last good checkpoint ({path}) is kept; resume with --resume" if path.exists()
+                else "no checkpoint was written yet")
+
+    def _log(self, row: dict) -> None:
+        if self.cfg.wandb:
+            self._wandb().log(row, step=row["frames"])
+        new = not self.metrics_path.exists()
+        fields = list(row)
+        if not new:
+            with open(self.metrics_path) as f:
+                header = next(csv.reader(f), [])
+            fields = header + [k for k in row if k not in header]
+            if fields != header:  # a new column appeared: rewrite with the wider header
+                rows = list(csv.DictReader(open(self.metrics_path)))
+                with open(self.metrics_path, "w", newline="") as f:
+                    w = csv.DictWriter(f, fieldnames=fields)
+                    w.writeheader()
+                    w.writerows(rows)
+        with open(self.metrics_path, "a", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=fields, restval="")
+            if new:
+                w.writeheader()
+            w.writerow(row)
+
+    def _wandb(self):
+        """The wandb run (offline unless WANDB_MODE says otherwise; no account needed)."""
+        if getattr(self, "_wandb_run", None) is None:
+            try:
+                import wandb
+            except ImportError as e:
+                raise RuntimeError("cfg.wandb=True needs the wandb package: pip install wandb") from e
+            os.environ.setdefault("WANDB_MODE", "offline")
+            self._wandb_run = wandb.init(project="crl-bench", dir=str(self.run_dir), config=asdict(self.cfg),
+                                         name=self.run_dir.name, resume="allow")
+        return self._wandb_run
+
+    def _state(self) -> dict:
+        state = {"reward_norm": self.reward_norm.state_dict(), "generator": self.generator.get_state(),
+                 "torch_rng": torch.get_rng_state()}
+        if self.policy is not None:
+            state["policy"] = self.policy.state_dict()
+            state["policy_opt"] = self.optimizer.state_dict()
+        if self.method is not None:
+            state["method"] = {k: m.state_dict() for k, m in self.method.modules().items()}
+            state["method_opt"] = {k: o.state_dict() for k, o in self.method.optimizers().items()}
+            state["method_extra"] = self.method.extra_state()
+        return state
+
+    def save_checkpoint(self) -> Path:
+        """Atomically write everything needed to resume."""
+        path = self.run_dir / CHECKPOINT
+        path.parent.mkdir(parents=True, exist_ok=True)
+        save_state(path, self._state(), {"update": self.update_idx, "frames": self.frames,
+                                         "config": asdict(self.cfg)})
+        return path
+
+    def load_checkpoint(self) -> None:
+        """Restore from the run's checkpoint (names the problem if it is corrupt or foreign)."""
+        path = self.run_dir / CHECKPOINT
+        state, meta = load_state(path)
+        if meta.get("config", {}).get("method") != self.cfg.method:
+            raise CheckpointError(f"{path} belongs to method {meta.get('config', {}).get('method')!r}, "
+                                  f"not {self.cfg.method!r}")
+        try:
+            if self.policy is not None:
+                self.policy.load_state_dict(state["policy"])
+                self.optimizer.load_state_dict(state["policy_opt"])
+            if self.method is not None:
+                for k, m in self.method.modules().items():
+                    m.load_state_dict(state["method"][k])
+                for k, o in self.method.optimizers().items():
+                    o.load_state_dict(state["method_opt"][k])
+                self.method.load_extra_state(state.get("method_extra", {}))
+        except (KeyError, RuntimeError, ValueError) as e:
+            raise CheckpointError(f"{path} does not match this run's models: {e}") from e
+        self.reward_norm.load_state_dict(state["reward_norm"])
+        self.generator.set_state(state["generator"])
+        torch.set_rng_state(state["torch_rng"])
+        self.update_idx, self.frames = int(meta["update"]), int(meta["frames"])
+        self._truncate_metrics()
+
+    def _truncate_metrics(self) -> None:
+        """Drop metric rows logged after the checkpoint (a killed run may have logged more)."""
+        if not self.metrics_path.exists():
+            return
+        rows = list(csv.DictReader(open(self.metrics_path)))
+        keep = [r for r in rows if int(r["update"]) <= self.update_idx]
+        if len(keep) != len(rows):
+            tmp = self.metrics_path.with_suffix(".csv.tmp")
+            with open(tmp, "w", newline="") as f:
+                w = csv.DictWriter(f, fieldnames=list(rows[0]))
+                w.writeheader()
+                w.writerows(keep)
+            os.replace(tmp, self.metrics_path)
+
+
+def _to(obs: dict, device: torch.device) -> dict:
+    return {k: v.to(device) for k, v in obs.items()}
