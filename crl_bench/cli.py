@@ -160,9 +160,67 @@ def plot_pretrain(runs: list[Path], out: Path = Path("runs/exploration.png")) ->
     return 0
 
 
+def run(method: list[str] = ["crl"], task: list[str] = ["objectnav"],  # noqa: B006
+        profile: Literal["smoke", "small", "paper"] = "small", seeds: int | None = None,
+        encoder: Path | None = None, out: Path = Path("runs/run"), no_freeze: bool = False,
+        weights: str | None = None, image_size: int | None = None) -> int:
+    """Pretrain (or reuse) encoders, train frozen-encoder agents over seeds, print the paper's table.
+
+    Args:
+        method: pretraining methods (crl, random, counts, rnd, atc, imagenet, pointnav), scratch, or all.
+        task: imagenav, objectnav, pointnav, or all.
+        profile: smoke, small (a 2-core CPU), paper (GPUs).
+        seeds: seeds per cell (default: the profile's).
+        encoder: any encoder checkpoint directory in the common format (with a single method).
+        out: run directory: cells/, pretrain/, results.{md,csv,json}, training_curves.png.
+        no_freeze: train the encoder too (the paper's freeze ablation).
+        weights: ImageNet weights file for method imagenet.
+        image_size: override the profile's image size.
+    """
+    from crl_bench.harness.run import run as run_grid
+
+    print(run_grid(method, task, profile, seeds, encoder, out, freeze=not no_freeze, weights=weights,
+                   image_size=image_size))
+    print(f"\nwrote {out / 'results.md'}, results.csv, results.json, training_curves.png")
+    return 0
+
+
+def table(runs: list[Path], out: Path | None = None) -> int:
+    """Aggregate downstream cells of any runs into the paper's Table 1 (Markdown and CSV).
+
+    Args:
+        runs: run directories (searched for finished cells).
+        out: also write results.{md,csv,json} and training_curves.png here.
+    """
+    from crl_bench.harness.tables import csv_table, find_cells, markdown_table, write_tables
+
+    cells = find_cells(runs)
+    if not cells:
+        raise ValueError(f"no finished downstream cells under {', '.join(map(str, runs))}")
+    print(markdown_table(cells))
+    print()
+    print(csv_table(cells))
+    if out is not None:
+        write_tables(cells, out)
+    return 0
+
+
+def plot(runs: list[Path], out: Path = Path("runs/training_curves.png")) -> int:
+    """Draw the downstream training curves (SoftSPL over frames) of several methods on one figure.
+
+    Args:
+        runs: run directories (searched for finished cells).
+        out: PNG to write.
+    """
+    from crl_bench.harness.tables import find_cells, plot_curves
+
+    print(f"wrote {plot_curves(find_cells(runs), out)}")
+    return 0
+
+
 COMMANDS = {
     "doctor": doctor, "scene": scene, "episodes": episodes, "evaluate": evaluate,
-    "pretrain": pretrain, "plot-pretrain": plot_pretrain,
+    "pretrain": pretrain, "plot-pretrain": plot_pretrain, "run": run, "table": table, "plot": plot,
 }
 
 

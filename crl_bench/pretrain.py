@@ -14,7 +14,7 @@ from pathlib import Path
 
 import torch
 
-from crl_bench.checkpoint import save_encoder
+from crl_bench.checkpoint import CheckpointError, load_encoder, save_encoder
 from crl_bench.methods import method_class
 from crl_bench.models.encoders import make_encoder
 from crl_bench.models.policy import ActorCritic
@@ -73,6 +73,12 @@ def _export(method, cfg: PretrainConfig, out: Path, frames: int) -> dict:
     from dataclasses import asdict
 
     enc_dir = out / "encoder"
-    save_encoder(enc_dir, method.export_encoder().cpu(),
-                 {"method": cfg.method, "config": asdict(cfg), "frames_seen": int(frames)})
+    encoder = method.export_encoder().cpu().eval()
+    save_encoder(enc_dir, encoder, {"method": cfg.method, "config": asdict(cfg), "frames_seen": int(frames)})
+    # the written checkpoint must load back into an encoder with identical outputs
+    loaded, _ = load_encoder(enc_dir)
+    probe = torch.rand(2, 3, cfg.image_size, cfg.image_size, generator=torch.Generator().manual_seed(0))
+    with torch.no_grad():
+        if not torch.equal(encoder(probe), loaded(probe)):
+            raise CheckpointError(f"{enc_dir}: the saved encoder does not reproduce the trained one's outputs")
     return {"encoder_dir": str(enc_dir), "frames": frames}

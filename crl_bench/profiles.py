@@ -11,37 +11,17 @@ from dataclasses import dataclass, field
 
 
 @dataclass(frozen=True)
-class PretrainConfig:
-    """Representation pretraining by exploration (``crl-bench pretrain``)."""
+class PPOConfig:
+    """PPO with an LSTM policy (habitat's defaults): the fields pretraining and downstream share."""
 
-    method: str = "crl"
-    """Pretraining method (a name in ``crl_bench.methods.METHODS``)."""
-    task: str = "explore"
-    """Environment explored (reward-free)."""
-    split: str = "pretrain"
-    """Scene split explored."""
     seed: int = 0
     """Seed of envs, networks and augmentations."""
-    # --- data collection
-    num_envs: int = 16
-    """Parallel environments (processes on CPU, sub-scenes on GPU)."""
-    image_size: int = 128
-    """RGB observation size (the authors' code; the paper's text says 256)."""
-    max_episode_steps: int = 500
-    """Steps before an exploration episode ends and the agent moves to a new house."""
-    total_frames: int = 10_000_000
-    """Environment frames collected over the run."""
     backend: str = "auto"
     """Env backend: cpu (processes), gpu (ManiSkill physx_cuda), auto."""
-    # --- policy (PPO with an LSTM, habitat's defaults)
-    policy_encoder: str = "resnet18_gn"
-    """Visual encoder of the exploration policy (trained by PPO, separate from the representation)."""
+    image_size: int = 128
+    """RGB observation size (the authors' code; the paper's text says 256)."""
     hidden_size: int = 512
     """LSTM hidden size of the policy."""
-    rollout_steps: int = 128
-    """Steps per env per PPO rollout."""
-    ppo_epochs: int = 4
-    """PPO epochs per rollout."""
     num_minibatches: int = 2
     """Minibatches per epoch (split over envs: whole sequences for the LSTM)."""
     lr: float = 2.5e-4
@@ -60,6 +40,42 @@ class PretrainConfig:
     """Value loss coefficient."""
     max_grad_norm: float = 0.5
     """Gradient norm clip."""
+    checkpoint_every: int = 10
+    """Updates between atomic checkpoints."""
+    device: str = "auto"
+    """Torch device for learning: cpu, cuda, auto."""
+    wandb: bool = False
+    """Also log to wandb (offline mode unless WANDB_MODE is set)."""
+
+    def replace(self, **changes):
+        """A copy with some fields changed (unknown field names raise)."""
+        return dataclasses.replace(self, **changes)
+
+
+@dataclass(frozen=True)
+class PretrainConfig(PPOConfig):
+    """Representation pretraining by exploration (``crl-bench pretrain``)."""
+
+    method: str = "crl"
+    """Pretraining method (a name in ``crl_bench.methods.METHODS``)."""
+    task: str = "explore"
+    """Environment explored (reward-free)."""
+    split: str = "pretrain"
+    """Scene split explored."""
+    # --- data collection
+    num_envs: int = 16
+    """Parallel environments (processes on CPU, sub-scenes on GPU)."""
+    max_episode_steps: int = 500
+    """Steps before an exploration episode ends and the agent moves to a new house."""
+    total_frames: int = 10_000_000
+    """Environment frames collected over the run."""
+    # --- policy (PPO with an LSTM, habitat's defaults)
+    policy_encoder: str = "resnet18_gn"
+    """Visual encoder of the exploration policy (trained by PPO, separate from the representation)."""
+    rollout_steps: int = 128
+    """Steps per env per PPO rollout."""
+    ppo_epochs: int = 4
+    """PPO epochs per rollout."""
     # --- representation (SimCLR)
     encoder: str = "resnet50_gn"
     """Representation encoder architecture (``crl_bench.models.encoders.ENCODERS``)."""
@@ -95,20 +111,9 @@ class PretrainConfig:
     atc_lr: float = 1e-3
     """ATC learning rate."""
     # --- bookkeeping
-    checkpoint_every: int = 10
-    """Updates between atomic checkpoints."""
-    log_every: int = 1
-    """Updates between metric rows."""
-    device: str = "auto"
-    """Torch device for learning: cpu, cuda, auto."""
-    wandb: bool = False
-    """Also log to wandb (offline mode unless WANDB_MODE is set)."""
     extra: dict = field(default_factory=dict)
     """Free-form notes stored in the manifest."""
 
-    def replace(self, **changes) -> PretrainConfig:
-        """A copy with some fields changed (unknown field names raise)."""
-        return dataclasses.replace(self, **changes)
 
 
 PROFILES: dict[str, PretrainConfig] = {
@@ -119,7 +124,7 @@ PROFILES: dict[str, PretrainConfig] = {
         rnd_feature_dim=64, rnd_init_steps=8, checkpoint_every=2, device="cpu",
     ),
     "small": PretrainConfig(
-        num_envs=2, image_size=64, max_episode_steps=250, total_frames=60_000, backend="cpu",
+        num_envs=2, image_size=64, max_episode_steps=250, total_frames=90_000, backend="cpu",
         policy_encoder="small_cnn", hidden_size=256, rollout_steps=128, ppo_epochs=4, num_minibatches=2,
         encoder="small_cnn", rep_updates=5, rep_batch_size=128, checkpoint_every=10, device="cpu",
     ),
@@ -133,3 +138,69 @@ def get_profile(name: str, **overrides) -> PretrainConfig:
     if name not in PROFILES:
         raise ValueError(f"unknown profile {name!r}; valid profiles: {', '.join(PROFILES)}")
     return PROFILES[name].replace(**overrides)
+
+
+@dataclass(frozen=True)
+class DownstreamConfig(PPOConfig):
+    """A frozen-encoder downstream agent (``crl-bench run``): habitat's shaping, PPO with an LSTM."""
+
+    method: str = "crl"
+    """Where the encoder comes from: a pretraining method, or ``scratch`` (trained end to end)."""
+    task: str = "objectnav"
+    """Downstream task: imagenav, objectnav, pointnav (explore reports coverage only)."""
+    freeze_encoder: bool = True
+    """Freeze the encoder (the paper's protocol; False is the freeze ablation). scratch never freezes."""
+    encoder: str = "resnet50_gn"
+    """Encoder architecture for ``scratch`` (pretrained encoders bring their own)."""
+    num_envs: int = 16
+    """Parallel training envs (ObjectNav 16; ImageNav 6, see TASK_OVERRIDES)."""
+    rollout_steps: int = 64
+    """Steps per env per PPO rollout."""
+    ppo_epochs: int = 4
+    """PPO epochs per rollout (ObjectNav 4; ImageNav 2)."""
+    total_frames: int = 10_000_000
+    """Training frames per seed."""
+    max_episode_steps: int = 500
+    """Step limit of training and evaluation episodes."""
+    train_distance: tuple[float, float] | None = None
+    """Start geodesic distance range of training episodes (None: the task's own range)."""
+    eval_split: str = "test"
+    """Split of the fixed evaluation episodes."""
+    eval_episodes: int | None = None
+    """Evaluate on the first N eligible fixed episodes (None: all)."""
+    eval_max_distance: float | None = None
+    """Only evaluate fixed episodes whose start geodesic distance is at most this (None: all)."""
+    seeds: int = 3
+    """Seeds (independently trained agents) per (method, task) cell."""
+
+
+TASK_OVERRIDES: dict[str, dict] = {
+    "imagenav": {"num_envs": 6, "ppo_epochs": 2, "num_minibatches": 4, "max_grad_norm": 0.2},
+}
+"""The CRL authors' per-task downstream settings that differ from :class:`DownstreamConfig`'s defaults
+(applied to the ``paper`` profile only)."""
+
+DOWNSTREAM_PROFILES: dict[str, DownstreamConfig] = {
+    "smoke": DownstreamConfig(
+        num_envs=1, image_size=64, hidden_size=64, rollout_steps=16, ppo_epochs=1, num_minibatches=1,
+        total_frames=64, max_episode_steps=30, train_distance=(1.0, 3.0), eval_episodes=3, encoder="small_cnn",
+        seeds=1, checkpoint_every=2, backend="cpu", device="cpu",
+    ),
+    "small": DownstreamConfig(
+        num_envs=2, image_size=64, hidden_size=256, rollout_steps=64, ppo_epochs=4, num_minibatches=2,
+        total_frames=50_000, max_episode_steps=150, train_distance=(1.0, 4.0), eval_episodes=50,
+        eval_max_distance=4.0, encoder="small_cnn", lr=5e-4, seeds=3, backend="cpu", device="cpu",
+    ),
+    "paper": DownstreamConfig(),
+}
+"""Downstream scale profiles; ``small`` uses short episodes so learning shows within minutes."""
+
+
+def get_downstream_profile(name: str, task: str, **overrides) -> DownstreamConfig:
+    """The downstream profile ``name`` for ``task`` with field overrides."""
+    if name not in DOWNSTREAM_PROFILES:
+        raise ValueError(f"unknown profile {name!r}; valid profiles: {', '.join(DOWNSTREAM_PROFILES)}")
+    cfg = DOWNSTREAM_PROFILES[name].replace(task=task)
+    if name == "paper":
+        cfg = cfg.replace(**TASK_OVERRIDES.get(task, {}))
+    return cfg.replace(**overrides)

@@ -62,6 +62,8 @@ class NavEnv(BaseEnv):
             samples start poses (and goals) in random houses of the split on every reset.
         house_indices: restrict the houses used (indices within the split).
         agent_config: the embodiment (:class:`AgentConfig`).
+        distance_range: start geodesic distance range of ``episodes="random"`` episodes (default:
+            the task's ``EPISODE_DISTANCE_RANGE``).
         **kwargs: passed to ManiSkill's ``BaseEnv`` (``num_envs``, ``sim_backend``, ...).
     """
 
@@ -80,7 +82,7 @@ class NavEnv(BaseEnv):
 
     def __init__(self, *args, split: str | None = None, image_size: int = 128, episodes: str | None = None,
                  house_indices: list[int] | None = None, agent_config: AgentConfig = AgentConfig(),
-                 robot_uids="none", **kwargs):
+                 distance_range: tuple[float, float] | None = None, robot_uids="none", **kwargs):
         split = self.DEFAULT_SPLIT if split is None else split
         episodes = self.DEFAULT_EPISODES if episodes is None else episodes
         if split not in SPLITS:
@@ -99,6 +101,9 @@ class NavEnv(BaseEnv):
                 f"num_envs={kwargs['num_envs']} needs the GPU backend (sim_backend='physx_cuda'); on "
                 "physx_cpu run one env per process and vectorise with crl_bench.envs.make_vector_env")
         self.split = split
+        self.distance_range = tuple(distance_range) if distance_range is not None else self.EPISODE_DISTANCE_RANGE
+        if len(self.distance_range) != 2 or not 0 <= self.distance_range[0] < self.distance_range[1]:
+            raise ValueError(f"distance_range must be (lo, hi) with 0 <= lo < hi, got {distance_range!r}")
         self.image_size = image_size
         self.episode_mode = episodes
         self.agent_cfg = agent_config
@@ -234,21 +239,24 @@ class NavEnv(BaseEnv):
         house = generate_house(self.split, house_index, self.HOUSE_CONFIG)
         grid = house.grid(self.AGENT_RADIUS)
         nav_cells = np.argwhere(grid.nav)
+        lo, hi = self.distance_range
         for _ in range(100):
             goal = self.sample_goal(house, grid, self._ep_rng) if self.HAS_GOAL else {}
             if goal is None:
                 continue
-            start = nav_cells[self._ep_rng.integers(len(nav_cells))]
-            d = 0.0
-            if self.HAS_GOAL:
-                d = float(grid.distance_field(self.goal_cells(house, grid, goal))[start[0], start[1]])
-                lo, hi = self.EPISODE_DISTANCE_RANGE
-                if not (np.isfinite(d) and lo <= d <= hi):
+            cand, dists = nav_cells, np.zeros(len(nav_cells))
+            if self.HAS_GOAL:  # one distance field per goal; the start is drawn among cells in range
+                field = grid.distance_field(self.goal_cells(house, grid, goal))
+                dists = field[nav_cells[:, 0], nav_cells[:, 1]]
+                ok = np.isfinite(dists) & (dists >= lo) & (dists <= hi)
+                cand, dists = nav_cells[ok], dists[ok]
+                if len(cand) == 0:
                     continue
-            xy = grid.to_world(start)
+            k = int(self._ep_rng.integers(len(cand)))
+            xy = grid.to_world(cand[k])
             return Episode(f"{self.TASK_NAME}-{self.split}-{house_index:04d}-random", self.TASK_NAME, self.split,
                            house_index, (float(xy[0]), float(xy[1])), float(self._ep_rng.uniform(-np.pi, np.pi)),
-                           goal, d, [])
+                           goal, float(dists[k]), [])
         raise RuntimeError(f"could not sample an episode in house {self.split}/{house_index}")
 
     def _initialize_episode(self, env_idx: torch.Tensor, options: dict):
@@ -289,23 +297,26 @@ class NavEnv(BaseEnv):
             raise ValueError(f"actions must be integers in [0, {len(ACTION_NAMES) - 1}] "
                              f"({', '.join(ACTION_NAMES)}), got {a.tolist()}")
         cfg = self.agent_cfg
+        if not hasattr(self, "_turn_table"):  # per-action heading / pitch increments (radians)
+            t, p = np.deg2rad(cfg.turn_angle), np.deg2rad(cfg.tilt_angle)
+            self._turn_table = torch.tensor([0.0, 0.0, t, -t, 0.0, 0.0], device=self.device, dtype=torch.float32)
+            self._tilt_table = torch.tensor([0.0, 0.0, 0.0, 0.0, p, -p], device=self.device, dtype=torch.float32)
         active = ~self.called_stop
         fwd = (a == MOVE_FORWARD) & active
-        target = self.agent_pos + cfg.forward_step * torch.stack(
-            [torch.cos(self.agent_heading), torch.sin(self.agent_heading)], dim=-1)
-        ok = self._segment_free(self.agent_pos, target)
-        move = fwd & ok
-        new_pos = torch.where(move[:, None], target, self.agent_pos)
-        self.path_length += torch.linalg.norm(new_pos - self.agent_pos, dim=-1)
-        self.agent_pos = new_pos
-        turn = np.deg2rad(cfg.turn_angle)
-        self.agent_heading = torch.remainder(
-            self.agent_heading + turn * ((a == TURN_LEFT) & active).float()
-            - turn * ((a == TURN_RIGHT) & active).float() + np.pi, 2 * np.pi) - np.pi
-        tilt, lim = np.deg2rad(cfg.tilt_angle), np.deg2rad(cfg.max_tilt)
-        self.agent_pitch = torch.clamp(
-            self.agent_pitch + tilt * ((a == LOOK_UP) & active).float() - tilt * ((a == LOOK_DOWN) & active).float(),
-            -lim, lim)
+        ok = torch.ones_like(fwd)
+        if bool(fwd.any()):  # one host sync; skips the collision check on turn-only steps
+            target = self.agent_pos + cfg.forward_step * torch.stack(
+                [torch.cos(self.agent_heading), torch.sin(self.agent_heading)], dim=-1)
+            ok = self._segment_free(self.agent_pos, target)
+            move = fwd & ok
+            new_pos = torch.where(move[:, None], target, self.agent_pos)
+            self.path_length += torch.linalg.norm(new_pos - self.agent_pos, dim=-1)
+            self.agent_pos = new_pos
+        live = active.float()
+        self.agent_heading = torch.remainder(self.agent_heading + self._turn_table[a] * live + np.pi,
+                                             2 * np.pi) - np.pi
+        lim = np.deg2rad(cfg.max_tilt)
+        self.agent_pitch = torch.clamp(self.agent_pitch + self._tilt_table[a] * live, -lim, lim)
         if self.HAS_GOAL:
             self.called_stop |= (a == STOP)
         self.last_collision = fwd & ~ok
@@ -315,10 +326,7 @@ class NavEnv(BaseEnv):
 
     def _segment_free(self, start: torch.Tensor, end: torch.Tensor) -> torch.Tensor:
         """True per env where every sample on the segment start->end is navigable."""
-        k = self.agent_cfg.collision_samples
-        ts = torch.linspace(0.0, 1.0, k + 1, device=self.device)[1:]
-        pts = start[:, None, :] + ts[None, :, None] * (end - start)[:, None, :]
-        return self._navigable(pts).all(dim=1)
+        return self._segment_free_many(start[:, None, :], end[:, None, :])[:, 0]
 
     def _navigable(self, pts: torch.Tensor) -> torch.Tensor:
         """Navigability of world points (N, K, 2) in each env's grid."""

@@ -1,0 +1,134 @@
+"""Downstream cells: a frozen encoder, a PPO-LSTM agent per seed, evaluation on fixed episodes.
+
+A cell is ``(method, task, seed)``. Its directory ``<out>/<method>/<task>/seed<k>/`` holds the
+training run (``metrics.csv``, checkpoint), ``policy.safetensors``, ``episodes.jsonl`` (one record
+per evaluated episode) and ``cell.json`` (its metrics); a cell whose ``cell.json`` exists is finished and
+is skipped by sweeps, so a killed sweep picks up where it stopped.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from crl_bench.checkpoint import CheckpointError, load_encoder, load_state, save_state
+from crl_bench.envs.episodes import load_episodes
+from crl_bench.harness.evaluate import METRIC_KEYS, evaluate, make_eval_env, summarize, write_records
+from crl_bench.models.encoders import make_encoder
+from crl_bench.models.policy import ActorCritic
+from crl_bench.pretrain import GOAL_KEY, set_learner_threads
+from crl_bench.profiles import DownstreamConfig
+from crl_bench.registry import task_class
+from crl_bench.rl.trainer import PPOTrainer, resolve_device
+
+DOWNSTREAM_TASKS = ("imagenav", "objectnav", "pointnav")
+"""Tasks a downstream agent is trained and evaluated on."""
+
+
+class PolicyAgent:
+    """Habitat's agent interface over a trained :class:`ActorCritic` (one env).
+
+    Sampling uses a generator seeded by ``seed`` and reset with every episode's index in the
+    evaluation order, so the same checkpoint on the same episodes gives the same numbers.
+    """
+
+    def __init__(self, policy: ActorCritic, seed: int = 0):
+        self.policy = policy.eval()
+        self.device = next(policy.parameters()).device
+        self.seed = seed
+        self.episode = 0
+
+    def reset(self) -> None:
+        self.state = self.policy.initial_state(1)
+        self.prev = torch.zeros(1, dtype=torch.long, device=self.device)
+        self.start = torch.ones(1, dtype=torch.bool, device=self.device)
+        torch.manual_seed(self.seed * 100_003 + self.episode)
+        self.episode += 1
+
+    @torch.no_grad()
+    def act(self, observations: dict) -> int:
+        obs = {k: torch.as_tensor(v, device=self.device)[None] for k, v in observations.items()}
+        action, _, _, self.state = self.policy.act(obs, self.state, self.prev, self.start)
+        self.prev = action
+        self.start = torch.zeros_like(self.start)
+        return int(action[0])
+
+
+def build_policy(cfg: DownstreamConfig, encoder_dir: Path | None) -> ActorCritic:
+    """The downstream actor-critic: a loaded (frozen) encoder, or a fresh one for ``scratch``."""
+    if cfg.method == "scratch":
+        encoder = make_encoder(cfg.encoder, cfg.image_size)
+        freeze = False
+    else:
+        encoder, manifest = load_encoder(encoder_dir)
+        if manifest["input_size"] != cfg.image_size:
+            raise CheckpointError(
+                f"encoder {encoder_dir} was trained on {manifest['input_size']}px images but task "
+                f"{cfg.task} runs at {cfg.image_size}px: pretrain with the same profile or pass --image-size")
+        freeze = cfg.freeze_encoder
+    return ActorCritic(encoder, GOAL_KEY[cfg.task], hidden_size=cfg.hidden_size, freeze_encoder=freeze)
+
+
+def eval_episode_indices(cfg: DownstreamConfig) -> list[int]:
+    """Indices of the fixed evaluation episodes of a cell (deterministic)."""
+    eps = load_episodes(task_class(cfg.task).TASK_NAME, cfg.eval_split)
+    idx = [i for i, e in enumerate(eps)
+           if cfg.eval_max_distance is None or e.start_geodesic_distance <= cfg.eval_max_distance]
+    return idx if cfg.eval_episodes is None else idx[: cfg.eval_episodes]
+
+
+def run_cell(cfg: DownstreamConfig, encoder_dir: Path | None, cell_dir: Path, progress: bool = True) -> dict:
+    """Train (resuming if interrupted) and evaluate one seed; returns the cell's results."""
+    from crl_bench.envs.vector import make_vector_env
+
+    cell_dir = Path(cell_dir)
+    done = cell_dir / "cell.json"
+    if done.exists():
+        return json.loads(done.read_text())
+    device = resolve_device(cfg.device)
+    torch.manual_seed(cfg.seed)
+    set_learner_threads()
+    policy = build_policy(cfg, encoder_dir).to(device)
+    policy_path = cell_dir / "policy.safetensors"
+    if not policy_path.exists():
+        env_kwargs = {"episodes": "random", "image_size": cfg.image_size, "max_episode_steps": cfg.max_episode_steps}
+        if cfg.train_distance is not None:
+            env_kwargs["distance_range"] = tuple(cfg.train_distance)
+        envs = make_vector_env(cfg.task, cfg.num_envs, seed=cfg.seed, backend=cfg.backend, split="train",
+                               **env_kwargs)
+        try:
+            PPOTrainer(cfg, envs, policy, None, cell_dir, intrinsic=False, device=device).train(
+                resume=True, progress=progress)
+        finally:
+            envs.close()
+        save_state(policy_path, {"policy": policy.state_dict()}, {"config": asdict(cfg)})
+    else:
+        policy.load_state_dict(load_state(policy_path)[0]["policy"])
+    env = make_eval_env(cfg.task, cfg.eval_split, image_size=cfg.image_size, max_episode_steps=cfg.max_episode_steps)
+    try:
+        records = evaluate(env, PolicyAgent(policy, seed=cfg.seed), eval_episode_indices(cfg), seed=cfg.seed,
+                           progress=progress)
+    finally:
+        env.close()
+    write_records(records, cell_dir / "episodes.jsonl")
+    results = {"method": cfg.method, "task": cfg.task, "seed": cfg.seed, "episodes": len(records),
+               "freeze_encoder": cfg.freeze_encoder and cfg.method != "scratch",
+               "encoder_dir": str(encoder_dir) if encoder_dir else None, **summarize(records)}
+    tmp = done.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(results, indent=2))
+    tmp.replace(done)
+    return results
+
+
+def aggregate(cells: list[dict]) -> dict[str, dict[str, float]]:
+    """Mean and standard error over seeds of each metric: ``{metric: {mean, se, n}}``."""
+    out = {}
+    for m in METRIC_KEYS:
+        vals = np.array([c[m] for c in cells], dtype=np.float64)
+        se = float(vals.std(ddof=1) / np.sqrt(len(vals))) if len(vals) > 1 else float("nan")
+        out[m] = {"mean": float(vals.mean()), "se": se, "n": int(len(vals))}
+    return out

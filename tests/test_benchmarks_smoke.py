@@ -1,0 +1,59 @@
+"""Smoke test of benchmarks/env_speed.py: it runs end to end with tiny settings (no speed is asserted)."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+SCRIPT = Path(__file__).resolve().parent.parent / "benchmarks" / "env_speed.py"
+
+
+@pytest.fixture(scope="module")
+def env_speed():
+    spec = importlib.util.spec_from_file_location("env_speed", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["env_speed"] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_random_walk_stays_on_navigable_cells(env_speed):
+    from crl_bench.scenes.house import generate_house
+
+    grid = generate_house("val", 3).grid(env_speed.AGENT_RADIUS)
+    poses = env_speed.random_walk(grid, 200, seed=0)
+    assert len(poses) == 200
+    cells = grid.to_cell(np.array([(x, y) for x, y, _ in poses]))
+    assert grid.nav[cells[:, 0], cells[:, 1]].all()
+    assert len({(round(x, 3), round(y, 3)) for x, y, _ in poses}) > 1  # it moves
+
+
+def test_env_speed_runs_end_to_end(env_speed, tmp_path):
+    out = tmp_path / "speed.json"
+    data = env_speed.main(["--size", "32", "--steps", "10", "--warmup", "2", "--measure", "raw", "env",
+                           "--json", str(out), "--quiet"], allow_reexec=False)
+    assert set(data) == {"machine", "config", "results"}
+    for key in ("date", "cpu", "nproc", "sapien", "mani_skill", "mesa_vulkan_drivers", "torch_threads",
+                "LP_NUM_THREADS"):
+        assert key in data["machine"]
+    (r,) = data["results"]
+    assert {"size", "raw", "env", "ratio_env_over_raw", "env_overhead_ms"} <= set(r)
+    assert r["size"] == 32
+    for k in ("raw", "env"):
+        assert {"fps", "fps_runs", "ms_per_frame", "frames_per_run", "runs", "mean_pixel"} <= set(r[k])
+        assert math.isfinite(r[k]["fps"]) and r[k]["fps"] > 0
+        assert r[k]["frames_per_run"] == 10
+        assert r[k]["mean_pixel"] > 0  # something was rendered
+    assert r["raw"]["shader_pack"] == "minimal"
+    assert r["env"]["rgb_shape"] == [1, 32, 32, 3]
+    assert math.isfinite(r["ratio_env_over_raw"]) and r["ratio_env_over_raw"] > 0
+    assert json.loads(out.read_text())["results"][0]["size"] == 32
+    report = env_speed.format_report(data)
+    assert "| size | raw SAPIEN frames/s | env steps/s | env/raw |" in report
+    assert "| 32 |" in report
