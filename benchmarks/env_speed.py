@@ -41,12 +41,8 @@ import time
 import traceback
 from pathlib import Path
 
-TASKS = {
-    "explore": "CRL-Explore-v0",
-    "pointnav": "CRL-PointNav-v0",
-    "objectnav": "CRL-ObjectNav-v0",
-    "imagenav": "CRL-ImageNav-v0",
-}
+from crl_bench.registry import TASKS  # noqa: E402  (the live task registry)
+
 RANDOM_ACTIONS = (1, 2, 3)  # MOVE_FORWARD, TURN_LEFT, TURN_RIGHT
 AGENT_RADIUS = 0.18  # NavEnv.AGENT_RADIUS: the grid the agent walks on
 NEAR, FAR = 0.05, 30.0  # NavEnv's camera clipping planes
@@ -68,12 +64,9 @@ def _cpu_model() -> str:
 
 
 def _mesa_version() -> str:
-    try:
-        out = subprocess.run(["dpkg-query", "-W", "-f=${Version}", "mesa-vulkan-drivers"],
-                             capture_output=True, text=True, timeout=10)
-        return out.stdout.strip() or "not installed"
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
+    from crl_bench.doctor import mesa_version
+
+    return mesa_version()
 
 
 def machine_info() -> dict:

@@ -13,6 +13,16 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 
+def save_figure(fig, out: Path) -> Path:
+    """Lay out, write and close a matplotlib figure (parent folders created)."""
+    fig.tight_layout()
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out)
+    plt.close(fig)
+    return out
+
+
 def read_metrics(run_dir: Path) -> tuple[str, list[dict]]:
     """(label, rows) of a run directory's ``metrics.csv`` (label: the method from config.json)."""
     run_dir = Path(run_dir)
@@ -51,9 +61,4 @@ def plot_exploration(run_dirs: list[Path], out: Path,
         ax.set_xlabel("frames")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
-    fig.tight_layout()
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out)
-    plt.close(fig)
-    return out
+    return save_figure(fig, out)

@@ -32,6 +32,18 @@ STOP, MOVE_FORWARD, TURN_LEFT, TURN_RIGHT, LOOK_UP, LOOK_DOWN = range(6)
 ACTION_NAMES = ("STOP", "MOVE_FORWARD", "TURN_LEFT", "TURN_RIGHT", "LOOK_UP", "LOOK_DOWN")
 
 
+def random_point_goal(grid, rng) -> dict:
+    """A goal at the centre of a uniformly drawn navigable cell (PointNav and ImageNav)."""
+    cells = np.argwhere(grid.nav)
+    xy = grid.to_world(cells[rng.integers(len(cells))])
+    return {"position": [round(float(xy[0]), 3), round(float(xy[1]), 3)]}
+
+
+def point_goal_cells(grid, goal: dict) -> np.ndarray:
+    """The single grid cell (1, 2) of a goal position."""
+    return grid.to_cell(np.asarray(goal["position"]))[None, :]
+
+
 @dataclass(frozen=True)
 class AgentConfig:
     """The embodiment shared by every task (habitat's ObjectNav MP3D settings where they exist)."""

@@ -18,7 +18,7 @@ import numpy as np
 import torch
 from mani_skill.utils.registration import register_env
 
-from crl_bench.envs.nav_base import NavEnv
+from crl_bench.envs.nav_base import NavEnv, point_goal_cells, random_point_goal
 
 
 @register_env("CRL-PointNav-v0", max_episode_steps=500)
@@ -31,13 +31,11 @@ class PointNavEnv(NavEnv):
 
     @classmethod
     def sample_goal(cls, house, grid, rng):
-        cells = np.argwhere(grid.nav)
-        xy = grid.to_world(cells[rng.integers(len(cells))])
-        return {"position": [round(float(xy[0]), 3), round(float(xy[1]), 3)]}
+        return random_point_goal(grid, rng)
 
     @classmethod
     def goal_cells(cls, house, grid, goal):
-        return grid.to_cell(np.asarray(goal["position"]))[None, :]
+        return point_goal_cells(grid, goal)
 
     def _init_goals(self, env_idx, episodes):
         if not hasattr(self, "goal_position") or self.goal_position.shape[0] != self.num_envs:

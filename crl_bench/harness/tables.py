@@ -19,6 +19,7 @@ import numpy as np  # noqa: E402
 
 from crl_bench.harness.downstream import aggregate  # noqa: E402
 from crl_bench.harness.evaluate import METRIC_KEYS  # noqa: E402
+from crl_bench.plots import save_figure  # noqa: E402
 
 COLUMN_NAMES = {"spl": "SPL", "softspl": "SoftSPL", "success": "Success", "distance_to_goal": "DistanceToGoal"}
 TASK_ORDER = ("imagenav", "objectnav", "pointnav")
@@ -111,12 +112,7 @@ def plot_curves(cells: list[dict], out: Path, key: str = "episode_softspl") -> P
         ax.set_xlabel("frames")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
-    fig.tight_layout()
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out)
-    plt.close(fig)
-    return out
+    return save_figure(fig, out)
 
 
 def write_tables(cells: list[dict], out_dir: Path) -> dict[str, Path]:

@@ -37,24 +37,8 @@ class CRL(Method):
         return {"simclr": self.simclr.optimizer}
 
 
-class RandomExploration(Method):
-    """Uniformly random actions; SimCLR on the collected frames."""
+class RandomExploration(CRL):
+    """Uniformly random actions; SimCLR on the collected frames (CRL's model, never asked for a reward)."""
 
     name = "random"
     uses_policy = False
-
-    def __init__(self, cfg, device):
-        super().__init__(cfg, device)
-        self.simclr = SimCLRLearner(cfg, device, self.generator)
-
-    def update(self, frames, dones):
-        return {"contrastive_loss": self.simclr.fit(self, frames)}
-
-    def export_encoder(self):
-        return self.simclr.encoder
-
-    def modules(self):
-        return {"simclr": self.simclr}
-
-    def optimizers(self):
-        return {"simclr": self.simclr.optimizer}

@@ -10,6 +10,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
 
+from crl_bench.plots import save_figure  # noqa: E402
 from crl_bench.scenes.house import House, wall_rects  # noqa: E402
 
 ROOM_COLORS = {
@@ -63,9 +64,4 @@ def draw_topdown(house: House, path: Path, episode=None, agent_radius: float = 0
     ax.set_ylabel("y (m)")
     if episode is not None:
         ax.legend(loc="lower right", fontsize=6)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
