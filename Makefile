@@ -6,8 +6,7 @@ setup:
 	bash scripts/setup.sh
 
 demo: setup
-	crl-bench evaluate --task objectnav --agent oracle --split val --episodes 5 --out runs/demo
-	crl-bench scene --split val --index 3 --out runs/demo
+	crl-bench run --method crl --task objectnav --out runs/demo
 
 test: setup
 	$(PYTHON) -m pytest -q tests

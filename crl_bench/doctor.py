@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import platform
 import subprocess
+import sys
 from functools import lru_cache
 
 FIX = (
@@ -42,6 +43,29 @@ def check_rendering() -> str:
         return "rendering ok"
 
 
+_PROBE = (
+    "import sapien\n"
+    "s = sapien.Scene(); c = s.add_camera('probe', 4, 4, 1.0, 0.01, 10.0)\n"
+    "s.update_render(); c.take_picture(); c.get_picture('Color')\n"
+    "print(sapien.render.get_device_summary())\n"
+)
+
+
+def probe_rendering_in_subprocess(timeout: float = 300.0) -> tuple[bool, str]:
+    """Render one tiny frame in a child process: (ok, device summary or the error).
+
+    A child process, because SAPIEN can crash (not just raise) after a failed Vulkan start-up.
+    """
+    try:
+        out = subprocess.run([sys.executable, "-c", _PROBE], capture_output=True, text=True, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        return False, f"the render probe did not finish in {timeout:.0f} s"
+    if out.returncode == 0:
+        return True, out.stdout.strip()
+    lines = [ln for ln in (out.stderr or "").strip().splitlines() if ln.strip()]
+    return False, lines[-1] if lines else f"the render probe exited with status {out.returncode}"
+
+
 def mesa_version() -> str:
     """Installed Debian package version of mesa-vulkan-drivers, or 'unknown'."""
     try:
@@ -73,10 +97,9 @@ def report() -> tuple[str, bool]:
         f"numpy       {numpy.__version__}",
         f"mesa-vulkan-drivers {mesa_version()}",
     ]
-    ok = True
-    try:
-        lines.append("renderer    OK\n" + "\n".join("  " + s for s in check_rendering().splitlines()))
-    except RenderingUnavailableError as e:
-        ok = False
-        lines.append(f"renderer    FAILED\n  {e}")
+    ok, detail = probe_rendering_in_subprocess()
+    if ok:
+        lines.append("renderer    OK\n" + "\n".join("  " + s for s in detail.splitlines()))
+    else:
+        lines.append(f"renderer    FAILED\n  {FIX}\n  (original error: {detail})")
     return "\n".join(lines), ok

@@ -19,9 +19,7 @@ def test_doctor_reports_ok_here():
 def test_doctor_names_the_fix_without_a_renderer():
     out = subprocess.run([sys.executable, "-m", "crl_bench.cli", "doctor"], capture_output=True, text=True,
                          env=NO_VULKAN, timeout=300)
-    # exit status 1; SAPIEN sometimes segfaults in a background thread after a failed Vulkan init
-    # (after the report is printed), which is a non-zero exit all the same
-    assert out.returncode != 0
+    assert out.returncode == 1  # the probe runs in a child process, so SAPIEN's crash cannot take the doctor down
     assert "renderer    FAILED" in out.stdout and "bookworm-backports" in out.stdout
 
 

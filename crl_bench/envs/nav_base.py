@@ -76,6 +76,12 @@ class NavEnv(BaseEnv):
         agent_config: the embodiment (:class:`AgentConfig`).
         distance_range: start geodesic distance range of ``episodes="random"`` episodes (default:
             the task's ``EPISODE_DISTANCE_RANGE``).
+        episodes_per_house: draw a new house only every this many full resets (loading a house
+            costs ~0.5 s on CPU; short downstream episodes should share houses). Explicit
+            ``episode_index`` resets always load the episode's house.
+        torch_threads: on the CPU renderer, set torch's intra-op threads of this process to this
+            (default 1: more torch threads slow lavapipe by up to 3.5x, see BENCHMARKS.md); None
+            leaves them alone. Ignored on GPU.
         **kwargs: passed to ManiSkill's ``BaseEnv`` (``num_envs``, ``sim_backend``, ...).
     """
 
@@ -94,7 +100,9 @@ class NavEnv(BaseEnv):
 
     def __init__(self, *args, split: str | None = None, image_size: int = 128, episodes: str | None = None,
                  house_indices: list[int] | None = None, agent_config: AgentConfig = AgentConfig(),
-                 distance_range: tuple[float, float] | None = None, robot_uids="none", **kwargs):
+                 distance_range: tuple[float, float] | None = None, episodes_per_house: int = 1,
+                 torch_threads: int | None = 1,
+                 robot_uids="none", **kwargs):
         split = self.DEFAULT_SPLIT if split is None else split
         episodes = self.DEFAULT_EPISODES if episodes is None else episodes
         if split not in SPLITS:
@@ -131,12 +139,18 @@ class NavEnv(BaseEnv):
         for h in self._house_pool:
             if not 0 <= h < SPLIT_SIZES[split]:
                 raise ValueError(f"house index {h} out of range for split {split!r} (0..{SPLIT_SIZES[split] - 1})")
+        if not isinstance(episodes_per_house, int) or episodes_per_house < 1:
+            raise ValueError(f"episodes_per_house must be an int >= 1, got {episodes_per_house!r}")
+        self.episodes_per_house = episodes_per_house
+        self._resets_in_house = 0
         self._pending_houses: list[int] | None = None
         self.loaded_houses: list[int] = []
         self._ep_rng = np.random.default_rng(0)
         self.current_episodes: list[Episode | None] = []
         kwargs.setdefault("sim_config", {"spacing": 40.0, "sim_freq": 100, "control_freq": 100})
         kwargs.setdefault("render_backend", "gpu" if torch.cuda.is_available() else "cpu")
+        if torch_threads is not None and kwargs["render_backend"] in ("cpu", "sapien_cpu"):
+            torch.set_num_threads(torch_threads)
         try:
             super().__init__(*args, robot_uids="none", **kwargs)
         except RuntimeError:
@@ -208,7 +222,12 @@ class NavEnv(BaseEnv):
         else:
             env_idx = list(range(self.num_envs))
         full = len(env_idx) == self.num_envs
-        chosen = self._choose_episodes(env_idx, options.get("episode_index"), allow_new_houses=full)
+        self._resets_in_house += 1
+        new_houses = full and (self._resets_in_house >= self.episodes_per_house or not self.loaded_houses
+                               or options.get("episode_index") is not None or seed is not None)
+        if new_houses:
+            self._resets_in_house = 0
+        chosen = self._choose_episodes(env_idx, options.get("episode_index"), allow_new_houses=new_houses)
         if full:
             houses = [ep.house_index for ep in chosen]
             if houses != self.loaded_houses:

@@ -95,7 +95,8 @@ def run_cell(cfg: DownstreamConfig, encoder_dir: Path | None, cell_dir: Path, pr
     policy = build_policy(cfg, encoder_dir).to(device)
     policy_path = cell_dir / "policy.safetensors"
     if not policy_path.exists():
-        env_kwargs = {"episodes": "random", "image_size": cfg.image_size, "max_episode_steps": cfg.max_episode_steps}
+        env_kwargs = {"episodes": "random", "image_size": cfg.image_size, "max_episode_steps": cfg.max_episode_steps,
+                      "episodes_per_house": cfg.episodes_per_house}
         if cfg.train_distance is not None:
             env_kwargs["distance_range"] = tuple(cfg.train_distance)
         envs = make_vector_env(cfg.task, cfg.num_envs, seed=cfg.seed, backend=cfg.backend, split="train",

@@ -151,3 +151,19 @@ def test_bad_input_errors():
         gym.make("CRL-PointNav-v0", num_envs=4, sim_backend="physx_cpu")
     with pytest.raises(ValueError, match="valid tasks"):
         task_id("cooking")
+
+
+def test_random_episodes_share_houses_and_respect_the_distance_range():
+    env = shared_env("CRL-PointNav-v0", split="train", episodes="random", episodes_per_house=3,
+                     distance_range=(1.0, 3.0), image_size=64)
+    base = env.unwrapped
+    env.reset(seed=5)
+    houses = []
+    for _ in range(6):
+        env.reset()
+        houses.append(base.loaded_houses[0])
+        assert 1.0 - 0.05 <= float(base.start_distance[0]) <= 3.0 + 0.05
+    # a new house only every 3 resets (the seeded reset counts as the first of its house)
+    assert houses[0] == houses[1] and houses[2] == houses[3] == houses[4]
+    with pytest.raises(ValueError, match="episodes_per_house"):
+        gym.make("CRL-PointNav-v0", split="train", episodes="random", episodes_per_house=0)
