@@ -162,9 +162,6 @@ class NavEnv(BaseEnv):
         self._orig_single_action_space = self.single_action_space
 
     # ------------------------------------------------------------------ scene
-    def _load_agent(self, options: dict):
-        super()._load_agent(options)
-
     def _load_scene(self, options: dict):
         houses = self._pending_houses or [self._house_pool[0]] * self.num_envs
         self.loaded_houses = list(houses)

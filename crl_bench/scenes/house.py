@@ -123,9 +123,8 @@ class House:
     ambient: tuple[float, float, float]
     free: np.ndarray = field(repr=False)  # (H, W) bool: floor not covered by walls or furniture
     wall_free: np.ndarray = field(repr=False)  # (H, W) bool: floor not covered by walls
-    _grids: dict = field(default_factory=dict, repr=False)
     cache: dict = field(default_factory=dict, repr=False)
-    """Derived data (e.g. ObjectNav view points) computed once per house."""
+    """Derived data (navigability grids, ObjectNav view points) computed once per house."""
 
     @property
     def name(self) -> str:
@@ -138,13 +137,12 @@ class House:
         ``config.min_passage / 2`` (so no passage is narrower than ``min_passage`` for the agent's
         centre: the discrete actions could not thread it), largest connected region only.
         """
-        key = round(agent_radius, 6)
-        if key not in self._grids:
+        key = ("grid", round(agent_radius, 6))
+        if key not in self.cache:
             res = self.config.grid_resolution
             nav = open_mask(erode(self.free, agent_radius, res), 0.5 * self.config.min_passage, res)
-            nav = largest_component(nav)
-            self._grids[key] = Grid(nav, (0.0, 0.0), self.config.grid_resolution)
-        return self._grids[key]
+            self.cache[key] = Grid(largest_component(nav), (0.0, 0.0), res)
+        return self.cache[key]
 
     def room_at(self, xy) -> int:
         """Id of the room containing world point ``xy`` (-1 outside every room)."""
