@@ -274,7 +274,7 @@ class NavEnv(BaseEnv):
                 continue
             cand, dists = nav_cells, np.zeros(len(nav_cells))
             if self.HAS_GOAL:  # one distance field per goal; the start is drawn among cells in range
-                field = grid.distance_field(self.goal_cells(house, grid, goal))
+                field = self.goal_distance_field(house, grid, goal)
                 dists = field[nav_cells[:, 0], nav_cells[:, 1]]
                 ok = np.isfinite(dists) & (dists >= lo) & (dists <= hi)
                 cand, dists = nav_cells[ok], dists[ok]
@@ -302,7 +302,7 @@ class NavEnv(BaseEnv):
             self.current_episodes[i] = ep
             if self.HAS_GOAL:
                 grid = self.grids[i]
-                field = grid.distance_field(self.goal_cells(self.houses[i], grid, ep.goal))
+                field = self.goal_distance_field(self.houses[i], grid, ep.goal)
                 self.dist_field[i] = float("inf")
                 self.dist_field[i, : field.shape[0], : field.shape[1]] = torch.as_tensor(field, device=dev)
         self._init_goals(t, eps)
@@ -311,6 +311,17 @@ class NavEnv(BaseEnv):
         self.prev_distance[t] = d[t]
         self._mark_visited()
         self._update_camera()
+
+    def goal_distance_field(self, house, grid, goal: dict) -> np.ndarray:
+        """Geodesic distance to a goal from every cell, cached per house and goal (ObjectNav's goals
+        are categories, so episodes in a house share a few fields; Dijkstra costs ~40 ms)."""
+        key = ("distance_field", self.AGENT_RADIUS, repr(sorted(goal.items())))
+        if key not in house.cache:
+            if len(house.cache) > 32:  # bound the memory (~0.2 MB a field): point goals rarely repeat
+                for k in [k for k in house.cache if k[0] == "distance_field"]:
+                    del house.cache[k]
+            house.cache[key] = grid.distance_field(self.goal_cells(house, grid, goal))
+        return house.cache[key]
 
     def _init_goals(self, env_idx: torch.Tensor, episodes: list[Episode]) -> None:
         """Task hook: set per-env goal tensors for the reset envs."""
