@@ -162,7 +162,7 @@ class DownstreamConfig(PPOConfig):
     """Training frames per seed."""
     max_episode_steps: int = 500
     """Step limit of training and evaluation episodes."""
-    episodes_per_house: int = 10
+    episodes_per_house: int = 50
     """Training episodes drawn in a house before the env loads another (loading costs ~0.5 s on CPU)."""
     train_distance: tuple[float, float] | None = None
     """Start geodesic distance range of training episodes (None: the task's own range)."""
