@@ -379,10 +379,7 @@ class NavEnv(BaseEnv):
 
     def _lookup(self, field: torch.Tensor, xy: torch.Tensor) -> torch.Tensor:
         """Value of a per-env grid field (N, H, W) at positions (N, 2) (nearest cell)."""
-        n, h, w = field.shape
-        ix = torch.floor(xy[:, 0] / self.grid_res).long().clamp(0, w - 1)
-        iy = torch.floor(xy[:, 1] / self.grid_res).long().clamp(0, h - 1)
-        return field[torch.arange(n, device=self.device), iy, ix]
+        return self._lookup_many(field, xy[:, None, :])[:, 0]
 
     def _distance_to_goal(self) -> torch.Tensor:
         return self._lookup(self.dist_field, self.agent_pos)

@@ -18,7 +18,8 @@ from torch import nn
 from torch.nn import functional as F
 
 from crl_bench.augment import RandomShift
-from crl_bench.methods.base import Method, SimCLRLearner, to_float_chw
+from crl_bench.methods.base import to_float_chw
+from crl_bench.methods.crl import CRL
 from crl_bench.models.encoders import make_encoder
 
 
@@ -73,24 +74,19 @@ class ATCModel(nn.Module):
                 tb.copy_(b)
 
 
-class ATC(Method):
-    """CRL exploration; ATC representation (see the module docstring)."""
+class ATC(CRL):
+    """CRL exploration (its SimCLR model and reward, inherited); ATC representation."""
 
     name = "atc"
 
     def __init__(self, cfg, device):
         super().__init__(cfg, device)
-        self.simclr = SimCLRLearner(cfg, device, self.generator)  # drives exploration, as in crl
         self.atc = ATCModel(cfg.encoder, cfg.image_size).to(device)
         self.atc_opt = torch.optim.Adam(self.atc.online_parameters(), lr=cfg.atc_lr)
         self.shift = RandomShift(pad=4)
 
-    def intrinsic_reward(self, frames, dones):
-        self.simclr.eval()
-        return self.simclr.view_dissimilarity(to_float_chw(frames.to(self.device)))
-
     def update(self, frames, dones):
-        logs = {"contrastive_loss": self.simclr.fit(self, frames)}
+        logs = super().update(frames, dones)
         pairs = temporal_pairs(dones.cpu(), self.cfg.atc_k)
         if len(pairs) == 0:
             return logs
@@ -114,7 +110,7 @@ class ATC(Method):
         return self.atc.encoder
 
     def modules(self):
-        return {"simclr": self.simclr, "atc": self.atc}
+        return {**super().modules(), "atc": self.atc}
 
     def optimizers(self):
-        return {"simclr": self.simclr.optimizer, "atc": self.atc_opt}
+        return {**super().optimizers(), "atc": self.atc_opt}

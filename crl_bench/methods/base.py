@@ -15,6 +15,7 @@ import torch
 from torch import nn
 
 from crl_bench.augment import SimCLRAugment, SimCLRAugmentConfig
+from crl_bench.augment import to_float_chw as augment_to_float_chw
 from crl_bench.models.encoders import Encoder, ProjectionHead, make_encoder
 from crl_bench.profiles import PretrainConfig
 from crl_bench.rl.ppo_math import info_nce
@@ -24,8 +25,7 @@ def to_float_chw(frames: torch.Tensor) -> torch.Tensor:
     """uint8 (..., H, W, 3) frames -> float (B, 3, H, W) in [0, 1] (leading dims flattened)."""
     if frames.dtype != torch.uint8 or frames.shape[-1] != 3:
         raise ValueError(f"expected uint8 frames (..., H, W, 3), got {tuple(frames.shape)} {frames.dtype}")
-    x = frames.reshape(-1, *frames.shape[-3:])
-    return x.permute(0, 3, 1, 2).float().div_(255.0)
+    return augment_to_float_chw(frames.reshape(-1, *frames.shape[-3:]))
 
 
 class Method:
