@@ -18,7 +18,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from crl_bench.augment import RandomShift
-from crl_bench.methods.base import to_float_chw
+from crl_bench.methods.base import fit_steps, to_float_chw
 from crl_bench.methods.crl import CRL
 from crl_bench.models.encoders import make_encoder
 
@@ -90,20 +90,17 @@ class ATC(CRL):
         pairs = temporal_pairs(dones.cpu(), self.cfg.atc_k)
         if len(pairs) == 0:
             return logs
-        losses = []
-        for _ in range(self.cfg.rep_updates):
+
+        def atc_loss():
             sel = pairs[torch.randint(0, len(pairs), (min(self.cfg.rep_batch_size, len(pairs)),),
                                       generator=self.generator)]
             anchor = to_float_chw(frames[sel[:, 0], sel[:, 1]].to(self.device))
             positive = to_float_chw(frames[sel[:, 2], sel[:, 1]].to(self.device))
-            loss = self.atc.loss(self.shift(anchor, generator=self.generator),
+            return self.atc.loss(self.shift(anchor, generator=self.generator),
                                  self.shift(positive, generator=self.generator))
-            self.atc_opt.zero_grad(set_to_none=True)
-            loss.backward()
-            self.atc_opt.step()
-            self.atc.update_target(self.cfg.atc_tau)
-            losses.append(float(loss.detach()))
-        logs["atc_loss"] = sum(losses) / len(losses)
+
+        logs["atc_loss"] = fit_steps(self.atc_opt, atc_loss, self.cfg.rep_updates,
+                                     after_step=lambda: self.atc.update_target(self.cfg.atc_tau))
         return logs
 
     def export_encoder(self):

@@ -75,6 +75,20 @@ class Method:
         return to_float_chw(flat[idx].to(self.device))
 
 
+def fit_steps(optimizer: torch.optim.Optimizer, loss_fn, steps: int, after_step=None) -> float:
+    """``steps`` gradient steps on ``loss_fn()`` (which draws its own batch); the mean loss."""
+    losses = []
+    for _ in range(steps):
+        loss = loss_fn()
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
+        if after_step is not None:
+            after_step()
+        losses.append(float(loss.detach()))
+    return sum(losses) / len(losses)
+
+
 def crl_reward(z1: torch.Tensor, z2: torch.Tensor) -> torch.Tensor:
     """The CRL reward on given projections: ``1 - z1 . z2`` (projections are L2-normalised)."""
     return 1.0 - (z1 * z2).sum(dim=-1)
@@ -113,11 +127,5 @@ class SimCLRLearner(nn.Module):
     def fit(self, method: Method, frames: torch.Tensor) -> float:
         """``rep_updates`` InfoNCE steps on batches drawn from ``frames``; mean loss."""
         self.train()
-        losses = []
-        for _ in range(self.cfg.rep_updates):
-            loss = self.loss(method._sample(frames, self.cfg.rep_batch_size))
-            self.optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            self.optimizer.step()
-            losses.append(float(loss.detach()))
-        return sum(losses) / len(losses)
+        return fit_steps(self.optimizer, lambda: self.loss(method._sample(frames, self.cfg.rep_batch_size)),
+                         self.cfg.rep_updates)

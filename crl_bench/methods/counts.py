@@ -13,7 +13,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from crl_bench.methods.base import Method, SimCLRLearner, to_float_chw
+from crl_bench.methods.base import Method, SimCLRLearner, fit_steps, to_float_chw
 
 
 class BinaryCodeAutoencoder(nn.Module):
@@ -86,15 +86,11 @@ class Counts(Method):
         return count_bonus(self.visit(self.hash_codes(x)), self.cfg.counts_beta)
 
     def update(self, frames, dones):
-        hash_losses = []
-        for _ in range(self.cfg.rep_updates):
-            loss = self.hash_model.loss(self._small(self._sample(frames, self.cfg.rep_batch_size)))
-            self.hash_opt.zero_grad(set_to_none=True)
-            loss.backward()
-            self.hash_opt.step()
-            hash_losses.append(float(loss.detach()))
+        hash_loss = fit_steps(
+            self.hash_opt, lambda: self.hash_model.loss(self._small(self._sample(frames, self.cfg.rep_batch_size))),
+            self.cfg.rep_updates)
         return {"contrastive_loss": self.simclr.fit(self, frames),
-                "hash_loss": sum(hash_losses) / len(hash_losses), "distinct_codes": float(len(self.table))}
+                "hash_loss": hash_loss, "distinct_codes": float(len(self.table))}
 
     def export_encoder(self):
         return self.simclr.encoder

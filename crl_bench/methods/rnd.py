@@ -13,7 +13,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from crl_bench.methods.base import Method, to_float_chw
+from crl_bench.methods.base import Method, fit_steps, to_float_chw
 from crl_bench.models.encoders import make_encoder
 from crl_bench.rl.ppo_math import RunningMeanStd
 
@@ -63,14 +63,10 @@ class RND(Method):
         return err
 
     def update(self, frames, dones):
-        losses = []
-        for _ in range(self.cfg.rep_updates):
-            loss = self.prediction_error(self._sample(frames, self.cfg.rep_batch_size)).mean()
-            self.optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            self.optimizer.step()
-            losses.append(float(loss.detach()))
-        return {"rnd_loss": sum(losses) / len(losses)}
+        loss = fit_steps(self.optimizer,
+                         lambda: self.prediction_error(self._sample(frames, self.cfg.rep_batch_size)).mean(),
+                         self.cfg.rep_updates)
+        return {"rnd_loss": loss}
 
     def export_encoder(self):
         return self.encoder
