@@ -64,7 +64,7 @@ def scene(split: str = "val", index: int = 3, out: Path = Path("runs/scene"), ta
     return 0
 
 
-def episodes(task: Literal["pointnav", "objectnav", "imagenav", "all"] = "all",
+def episodes(task: Literal["pointnav", "objectnav", "imagenav", "explore", "all"] = "all",
              split: Literal["train", "val", "test", "all"] = "all") -> int:
     """Regenerate the committed fixed episode sets under ``tasks/``.
 
@@ -73,9 +73,9 @@ def episodes(task: Literal["pointnav", "objectnav", "imagenav", "all"] = "all",
         split: which split's sets to regenerate.
     """
     from crl_bench.envs.episodes import EPISODE_SET_SIZES, write_episode_set
-    from crl_bench.registry import GOAL_TASKS, task_class
+    from crl_bench.registry import EPISODE_TASKS, task_class
 
-    for t in GOAL_TASKS if task == "all" else (task,):
+    for t in EPISODE_TASKS if task == "all" else (task,):
         for s in EPISODE_SET_SIZES if split == "all" else (split,):
             path = write_episode_set(task_class(t), s)
             print(f"wrote {path}")
@@ -87,7 +87,7 @@ def evaluate(task: str = "objectnav", agent: Literal["oracle", "random"] = "orac
     """Evaluate the oracle or a random agent on a task's fixed episodes; print the mean metrics.
 
     Args:
-        task: pointnav, objectnav or imagenav.
+        task: pointnav, objectnav, imagenav (or explore with the random agent: coverage only).
         agent: oracle (geodesic shortest-path follower) or random (uniform actions).
         split: episode split (train, val, test).
         episodes: evaluate only the first N episodes.
@@ -96,6 +96,8 @@ def evaluate(task: str = "objectnav", agent: Literal["oracle", "random"] = "orac
     """
     from crl_bench.harness.evaluate import OracleAgent, RandomAgent, make_eval_env, summarize, write_records
 
+    if agent == "oracle" and task == "explore":
+        raise ValueError("the explore task has no goal, so no oracle; use --agent random")
     env = make_eval_env(task, split)
     ag = OracleAgent(env) if agent == "oracle" else RandomAgent(seed=seed)
     n = len(env.unwrapped._fixed) if episodes is None else min(episodes, len(env.unwrapped._fixed))

@@ -164,6 +164,9 @@ class DownstreamConfig(PPOConfig):
     """Step limit of training and evaluation episodes."""
     episodes_per_house: int = 50
     """Training episodes drawn in a house before the env loads another (loading costs ~0.5 s on CPU)."""
+    min_steps_per_house: int = 0
+    """And training steps taken in a house before the env loads another (keeps loading amortised
+    when a policy ends its episodes early)."""
     train_distance: tuple[float, float] | None = None
     """Start geodesic distance range of training episodes (None: the task's own range)."""
     eval_split: str = "test"
@@ -174,6 +177,8 @@ class DownstreamConfig(PPOConfig):
     """Only evaluate fixed episodes whose start geodesic distance is at most this (None: all)."""
     seeds: int = 3
     """Seeds (independently trained agents) per (method, task) cell."""
+    stop_logit_init: float = 0.0
+    """Initial bias of the policy's STOP logit (0: habitat's zero init; see ``ActorCritic``)."""
 
 
 TASK_OVERRIDES: dict[str, dict] = {
@@ -192,10 +197,13 @@ DOWNSTREAM_PROFILES: dict[str, DownstreamConfig] = {
         num_envs=2, image_size=64, hidden_size=256, rollout_steps=64, ppo_epochs=4, num_minibatches=2,
         total_frames=50_000, max_episode_steps=150, train_distance=(1.0, 4.0), eval_episodes=50,
         eval_max_distance=4.0, encoder="small_cnn", lr=5e-4, seeds=3, backend="cpu", device="cpu",
+        stop_logit_init=-2.0, min_steps_per_house=1500,
     ),
     "paper": DownstreamConfig(),
 }
-"""Downstream scale profiles; ``small`` uses short episodes so learning shows within minutes."""
+"""Downstream scale profiles; ``small`` uses short episodes so learning shows within minutes, and
+starts the policy with P(STOP) ~ 0.03 per step (``stop_logit_init``): with habitat's zero bias
+(P = 1/6) ObjectNav agents learn to stop at the first step within ~2k frames."""
 
 
 def get_downstream_profile(name: str, task: str, **overrides) -> DownstreamConfig:

@@ -15,6 +15,8 @@ TASKS = {
 
 GOAL_TASKS = ("pointnav", "objectnav", "imagenav")
 """Tasks with a goal, metrics and an oracle."""
+EPISODE_TASKS = GOAL_TASKS + ("explore",)
+"""Tasks with committed fixed episode sets (``tasks/<task>/<split>.json``)."""
 
 
 def task_id(name: str) -> str:

@@ -88,7 +88,8 @@ def generate_episodes(task_cls, split: str, n_houses: int, per_house: int) -> li
 
     For each house: draw a start cell uniformly among navigable cells and a heading, ask the task
     for a goal (``task_cls.sample_goal``), and keep the episode only if the goal is reachable and
-    the start geodesic distance lies in ``task_cls.EPISODE_DISTANCE_RANGE``.
+    the start geodesic distance lies in ``task_cls.EPISODE_DISTANCE_RANGE``. A task without a
+    goal (``explore``) keeps every start (start distance 0, no reference path).
     """
     check_split(split)
     n_houses = min(n_houses, SPLIT_SIZES[split])
@@ -105,6 +106,16 @@ def generate_episodes(task_cls, split: str, n_houses: int, per_house: int) -> li
             attempts += 1
             goal = task_cls.sample_goal(house, grid, rng)
             if goal is None:
+                continue
+            if not task_cls.HAS_GOAL:
+                start = nav_cells[rng.integers(len(nav_cells))]
+                heading = float(rng.uniform(-np.pi, np.pi))
+                xy = grid.to_world(start)
+                episodes.append(Episode(
+                    episode_id=f"{task_cls.TASK_NAME}-{split}-{h:04d}-{made:02d}", task=task_cls.TASK_NAME,
+                    split=split, house_index=h, start_position=(_round(xy[0]), _round(xy[1])),
+                    start_heading=_round(heading, 4), goal={}, start_geodesic_distance=0.0))
+                made += 1
                 continue
             sources = task_cls.goal_cells(house, grid, goal)
             if len(sources) == 0:

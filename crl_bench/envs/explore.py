@@ -2,10 +2,12 @@
 
 **Task sheet**
 
-- Description: the agent explores a procedurally generated house; there is no goal and no task
-  reward. Representation-learning methods supply their own intrinsic reward.
+- Description: the agent explores a procedurally generated house; there is no goal. Pretraining
+  methods supply their own intrinsic reward; as a downstream task (``crl-bench run --task
+  explore``) the dense reward is coverage: 0.1 per floor tile visited for the first time.
 - Randomizations: on every reset a random house of the split (default ``pretrain``) and a random
-  navigable start pose (heading uniform in [-pi, pi)).
+  navigable start pose (heading uniform in [-pi, pi)); ``episodes="fixed"`` replays the committed
+  start poses of ``tasks/explore/<split>.json`` (train, val, test).
 - Success: none (``STOP`` is a no-op; episodes end at the step limit, 500 by default).
 - Metrics: ``info["tiles_visited"]``: distinct 0.1 m floor tiles visited in the episode (the CRL
   authors' coverage measure).
@@ -14,9 +16,13 @@
 
 from __future__ import annotations
 
+import torch
 from mani_skill.utils.registration import register_env
 
 from crl_bench.envs.nav_base import NavEnv
+
+COVERAGE_REWARD = 0.1
+"""Downstream reward per newly visited 0.1 m tile (a 0.25 m step forward visits 2-3)."""
 
 
 @register_env("CRL-Explore-v0", max_episode_steps=500)
@@ -27,4 +33,21 @@ class ExploreEnv(NavEnv):
     DEFAULT_SPLIT = "pretrain"
     DEFAULT_EPISODES = "random"
     HAS_GOAL = False
-    SUPPORTED_REWARD_MODES = ("none", "dense")
+    SUPPORTED_REWARD_MODES = ("dense", "none")
+
+    @classmethod
+    def sample_goal(cls, house, grid, rng):
+        return {}
+
+    def _initialize_episode(self, env_idx: torch.Tensor, options: dict):
+        super()._initialize_episode(env_idx, options)
+        if not hasattr(self, "prev_tiles") or self.prev_tiles.shape[0] != self.num_envs:
+            self.prev_tiles = torch.zeros(self.num_envs, device=self.device)
+        self.prev_tiles[env_idx] = self.visited[env_idx].flatten(1).sum(dim=1).float()
+
+    def compute_dense_reward(self, obs, action, info: dict):
+        """Coverage: :data:`COVERAGE_REWARD` per tile visited for the first time this step."""
+        tiles = info["tiles_visited"].float()
+        reward = COVERAGE_REWARD * (tiles - self.prev_tiles)
+        self.prev_tiles = tiles.clone()
+        return reward

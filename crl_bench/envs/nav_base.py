@@ -79,6 +79,9 @@ class NavEnv(BaseEnv):
         episodes_per_house: draw a new house only every this many full resets (loading a house
             costs ~0.5 s on CPU; short downstream episodes should share houses). Explicit
             ``episode_index`` resets always load the episode's house.
+        min_steps_per_house: also wait until the env has stepped this many times in its house
+            before loading another, so the loading cost stays amortised when a policy learns to
+            end episodes after a step or two (default 0: count episodes only).
         torch_threads: on the CPU renderer, set torch's intra-op threads of this process to this
             (default 1: more torch threads slow lavapipe by up to 3.5x, see BENCHMARKS.md); None
             leaves them alone. Ignored on GPU.
@@ -101,6 +104,7 @@ class NavEnv(BaseEnv):
     def __init__(self, *args, split: str | None = None, image_size: int = 128, episodes: str | None = None,
                  house_indices: list[int] | None = None, agent_config: AgentConfig = AgentConfig(),
                  distance_range: tuple[float, float] | None = None, episodes_per_house: int = 1,
+                 min_steps_per_house: int = 0,
                  torch_threads: int | None = 1,
                  robot_uids="none", **kwargs):
         split = self.DEFAULT_SPLIT if split is None else split
@@ -141,8 +145,12 @@ class NavEnv(BaseEnv):
                 raise ValueError(f"house index {h} out of range for split {split!r} (0..{SPLIT_SIZES[split] - 1})")
         if not isinstance(episodes_per_house, int) or episodes_per_house < 1:
             raise ValueError(f"episodes_per_house must be an int >= 1, got {episodes_per_house!r}")
+        if not isinstance(min_steps_per_house, int) or min_steps_per_house < 0:
+            raise ValueError(f"min_steps_per_house must be an int >= 0, got {min_steps_per_house!r}")
         self.episodes_per_house = episodes_per_house
+        self.min_steps_per_house = min_steps_per_house
         self._resets_in_house = 0
+        self._steps_in_house = 0
         self._pending_houses: list[int] | None = None
         self.loaded_houses: list[int] = []
         self._ep_rng = np.random.default_rng(0)
@@ -220,10 +228,13 @@ class NavEnv(BaseEnv):
             env_idx = list(range(self.num_envs))
         full = len(env_idx) == self.num_envs
         self._resets_in_house += 1
-        new_houses = full and (self._resets_in_house >= self.episodes_per_house or not self.loaded_houses
+        house_done = (self._resets_in_house >= self.episodes_per_house
+                      and self._steps_in_house >= self.min_steps_per_house)
+        new_houses = full and (house_done or not self.loaded_houses
                                or options.get("episode_index") is not None or seed is not None)
         if new_houses:
             self._resets_in_house = 0
+            self._steps_in_house = 0
         chosen = self._choose_episodes(env_idx, options.get("episode_index"), allow_new_houses=new_houses)
         if full:
             houses = [ep.house_index for ep in chosen]
@@ -328,6 +339,7 @@ class NavEnv(BaseEnv):
 
     # ------------------------------------------------------------------ dynamics
     def _step_action(self, action):
+        self._steps_in_house += 1
         a = torch.as_tensor(np.asarray(action) if not torch.is_tensor(action) else action, device=self.device)
         a = a.reshape(-1).long()
         if a.numel() != self.num_envs:

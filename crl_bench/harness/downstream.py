@@ -9,6 +9,7 @@ is skipped by sweeps, so a killed sweep picks up where it stopped.
 from __future__ import annotations
 
 import json
+import time
 from dataclasses import asdict
 from pathlib import Path
 
@@ -17,7 +18,7 @@ import torch
 
 from crl_bench.checkpoint import CheckpointError, load_encoder, load_state, save_state
 from crl_bench.envs.episodes import load_episodes
-from crl_bench.harness.evaluate import METRIC_KEYS, evaluate, make_eval_env, summarize, write_records
+from crl_bench.harness.evaluate import COVERAGE_KEYS, METRIC_KEYS, evaluate, make_eval_env, summarize, write_records
 from crl_bench.models.encoders import make_encoder
 from crl_bench.models.policy import ActorCritic
 from crl_bench.pretrain import GOAL_KEY, set_learner_threads
@@ -25,8 +26,8 @@ from crl_bench.profiles import DownstreamConfig
 from crl_bench.registry import task_class
 from crl_bench.rl.trainer import PPOTrainer, resolve_device
 
-DOWNSTREAM_TASKS = ("imagenav", "objectnav", "pointnav")
-"""Tasks a downstream agent is trained and evaluated on."""
+DOWNSTREAM_TASKS = ("imagenav", "objectnav", "pointnav", "explore")
+"""Tasks a downstream agent is trained and evaluated on (``explore``: coverage reward and metric)."""
 
 
 class PolicyAgent:
@@ -70,7 +71,8 @@ def build_policy(cfg: DownstreamConfig, encoder_dir: Path | None) -> ActorCritic
                 f"encoder {encoder_dir} was trained on {manifest['input_size']}px images but task "
                 f"{cfg.task} runs at {cfg.image_size}px: pretrain with the same profile or pass --image-size")
         freeze = cfg.freeze_encoder
-    return ActorCritic(encoder, GOAL_KEY[cfg.task], hidden_size=cfg.hidden_size, freeze_encoder=freeze)
+    return ActorCritic(encoder, GOAL_KEY[cfg.task], hidden_size=cfg.hidden_size, freeze_encoder=freeze,
+                       stop_logit_init=cfg.stop_logit_init)
 
 
 def eval_episode_indices(cfg: DownstreamConfig) -> list[int]:
@@ -89,6 +91,7 @@ def run_cell(cfg: DownstreamConfig, encoder_dir: Path | None, cell_dir: Path, pr
     done = cell_dir / "cell.json"
     if done.exists():
         return json.loads(done.read_text())
+    start = time.perf_counter()
     device = resolve_device(cfg.device)
     torch.manual_seed(cfg.seed)
     set_learner_threads()
@@ -96,7 +99,7 @@ def run_cell(cfg: DownstreamConfig, encoder_dir: Path | None, cell_dir: Path, pr
     policy_path = cell_dir / "policy.safetensors"
     if not policy_path.exists():
         env_kwargs = {"episodes": "random", "image_size": cfg.image_size, "max_episode_steps": cfg.max_episode_steps,
-                      "episodes_per_house": cfg.episodes_per_house}
+                      "episodes_per_house": cfg.episodes_per_house, "min_steps_per_house": cfg.min_steps_per_house}
         if cfg.train_distance is not None:
             env_kwargs["distance_range"] = tuple(cfg.train_distance)
         envs = make_vector_env(cfg.task, cfg.num_envs, seed=cfg.seed, backend=cfg.backend, split="train",
@@ -118,7 +121,8 @@ def run_cell(cfg: DownstreamConfig, encoder_dir: Path | None, cell_dir: Path, pr
     write_records(records, cell_dir / "episodes.jsonl")
     results = {"method": cfg.method, "task": cfg.task, "seed": cfg.seed, "episodes": len(records),
                "freeze_encoder": cfg.freeze_encoder and cfg.method != "scratch",
-               "encoder_dir": str(encoder_dir) if encoder_dir else None, **summarize(records)}
+               "encoder_dir": str(encoder_dir) if encoder_dir else None, **summarize(records),
+               "wall_s": round(time.perf_counter() - start, 1)}
     tmp = done.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(results, indent=2))
     tmp.replace(done)
@@ -126,9 +130,11 @@ def run_cell(cfg: DownstreamConfig, encoder_dir: Path | None, cell_dir: Path, pr
 
 
 def aggregate(cells: list[dict]) -> dict[str, dict[str, float]]:
-    """Mean and standard error over seeds of each metric: ``{metric: {mean, se, n}}``."""
+    """Mean and standard error over seeds of each metric the cells report: ``{metric: {mean, se, n}}``."""
     out = {}
-    for m in METRIC_KEYS:
+    for m in METRIC_KEYS + COVERAGE_KEYS:
+        if not cells or any(m not in c for c in cells):
+            continue
         vals = np.array([c[m] for c in cells], dtype=np.float64)
         se = float(vals.std(ddof=1) / np.sqrt(len(vals))) if len(vals) > 1 else float("nan")
         out[m] = {"mean": float(vals.mean()), "se": se, "n": int(len(vals))}

@@ -21,6 +21,14 @@ from tqdm import tqdm
 from crl_bench.registry import task_id
 
 METRIC_KEYS = ("success", "spl", "softspl", "distance_to_goal")
+"""The metrics of the goal tasks (habitat's measures), in table order."""
+COVERAGE_KEYS = ("tiles_visited",)
+"""The metric of the exploration task: distinct 0.1 m floor tiles visited in the episode."""
+
+
+def metric_keys(task: str) -> tuple[str, ...]:
+    """The metrics a task reports: coverage for ``explore``, habitat's measures otherwise."""
+    return COVERAGE_KEYS if task == "explore" else METRIC_KEYS
 
 
 class Agent(Protocol):
@@ -69,10 +77,11 @@ class EpisodeRecord:
     start_geodesic_distance: float
     positions: list[list[float]]
     actions: list[int]
-    success: float
-    spl: float
-    softspl: float
-    distance_to_goal: float
+    success: float | None
+    spl: float | None
+    softspl: float | None
+    distance_to_goal: float | None
+    tiles_visited: float
     steps: int
 
 
@@ -108,13 +117,16 @@ def evaluate(env: gym.Env, agent: Agent, episode_indices=None, seed: int = 0,
             task=base.TASK_NAME, split=base.split, episode_id=ep.episode_id, seed=seed,
             start_geodesic_distance=float(base.start_distance[0]),
             positions=[[round(p[0], 4), round(p[1], 4)] for p in positions], actions=actions,
-            **{m: float(info[m][0]) for m in METRIC_KEYS}, steps=len(actions)))
+            **{m: (float(info[m][0]) if m in info else None) for m in METRIC_KEYS},
+            tiles_visited=float(info["tiles_visited"][0]), steps=len(actions)))
     return records
 
 
 def summarize(records: list[EpisodeRecord]) -> dict[str, float]:
-    """Mean of each metric over episodes."""
-    return {m: float(np.mean([getattr(r, m) for r in records])) for m in METRIC_KEYS}
+    """Mean over episodes of each metric of the records' task (:func:`metric_keys`)."""
+    if not records:
+        raise ValueError("no episode records to summarize")
+    return {m: float(np.mean([getattr(r, m) for r in records])) for m in metric_keys(records[0].task)}
 
 
 def write_records(records: list[EpisodeRecord], path: Path) -> None:
@@ -134,5 +146,5 @@ def recompute_spl(record: dict, success_distance: float) -> float:
 
 
 def make_eval_env(task: str, split: str, **kwargs) -> gym.Env:
-    """The single-env task used by the evaluator."""
-    return gym.make(task_id(task), split=split, num_envs=1, **kwargs)
+    """The single-env task on its fixed episodes, as the evaluator runs it."""
+    return gym.make(task_id(task), split=split, num_envs=1, episodes="fixed", **kwargs)

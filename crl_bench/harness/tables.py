@@ -1,7 +1,7 @@
 """The paper's Table 1 layout from any downstream cells, and SoftSPL training curves.
 
-Rows are methods, column groups are tasks (SPL, SoftSPL, Success, DistanceToGoal), each entry
-``mean (standard error)`` over seeds, with the number of seeds stated.
+Rows are methods, column groups are tasks (SPL, SoftSPL, Success, DistanceToGoal; ``explore``:
+coverage in tiles), each entry ``mean (standard error)`` over seeds, with the number of seeds stated.
 """
 
 from __future__ import annotations
@@ -18,11 +18,14 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from crl_bench.harness.downstream import aggregate  # noqa: E402
-from crl_bench.harness.evaluate import METRIC_KEYS  # noqa: E402
+from crl_bench.harness.evaluate import COVERAGE_KEYS, METRIC_KEYS, metric_keys  # noqa: E402
 from crl_bench.plots import save_figure  # noqa: E402
 
-COLUMN_NAMES = {"spl": "SPL", "softspl": "SoftSPL", "success": "Success", "distance_to_goal": "DistanceToGoal"}
-TASK_ORDER = ("imagenav", "objectnav", "pointnav")
+COLUMN_NAMES = {"spl": "SPL", "softspl": "SoftSPL", "success": "Success", "distance_to_goal": "DistanceToGoal",
+                "tiles_visited": "Coverage"}
+TASK_ORDER = ("imagenav", "objectnav", "pointnav", "explore")
+CURVE_KEYS = {"explore": "episode_tiles_visited"}
+"""Training-curve metric per task (default ``episode_softspl``)."""
 
 
 def find_cells(run_dirs: list[Path]) -> list[dict]:
@@ -51,25 +54,30 @@ def table_rows(cells: list[dict]) -> tuple[list[str], list[str], dict]:
 
 
 def _fmt(agg: dict | None, metric: str) -> str:
-    if agg is None:
+    if agg is None or metric not in agg:
         return "-"
     m = agg[metric]
     se = "" if m["se"] != m["se"] else f" ({m['se']:.3f})"
     return f"{m['mean']:.3f}{se}"
 
 
+def _n_seeds(agg: dict) -> int:
+    return next(iter(agg.values()))["n"]
+
+
 def markdown_table(cells: list[dict]) -> str:
     """Table 1 as Markdown."""
     methods, tasks, aggs = table_rows(cells)
-    header = ["method"] + [f"{t} {COLUMN_NAMES[m]}" for t in tasks for m in METRIC_KEYS]
+    header = ["method"] + [f"{t} {COLUMN_NAMES[m]}" for t in tasks for m in metric_keys(t)]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for method in methods:
-        row = [method] + [_fmt(aggs.get((method, t)), m) for t in tasks for m in METRIC_KEYS]
+        row = [method] + [_fmt(aggs.get((method, t)), m) for t in tasks for m in metric_keys(t)]
         lines.append("| " + " | ".join(row) + " |")
-    seeds = sorted({aggs[k]["spl"]["n"] for k in aggs})
+    seeds = sorted({_n_seeds(aggs[k]) for k in aggs})
     lines.append("")
     lines.append(f"Mean (standard error) over {', '.join(map(str, seeds))} seed(s) per cell; "
-                 "DistanceToGoal in metres (lower is better).")
+                 "DistanceToGoal in metres (lower is better)"
+                 + ("; Coverage in distinct 0.1 m tiles visited per episode." if "explore" in tasks else "."))
     return "\n".join(lines)
 
 
@@ -78,24 +86,28 @@ def csv_table(cells: list[dict]) -> str:
     methods, tasks, aggs = table_rows(cells)
     buf = io.StringIO()
     w = csv.writer(buf)
-    w.writerow(["method", "task", "n_seeds"] + [f"{m}_{s}" for m in METRIC_KEYS for s in ("mean", "se")])
+    keys = METRIC_KEYS + COVERAGE_KEYS
+    w.writerow(["method", "task", "n_seeds"] + [f"{m}_{s}" for m in keys for s in ("mean", "se")])
     for method in methods:
         for task in tasks:
             agg = aggs.get((method, task))
             if agg is None:
                 continue
-            w.writerow([method, task, agg["spl"]["n"]] + [f"{agg[m][s]:.6f}" for m in METRIC_KEYS
-                                                          for s in ("mean", "se")])
+            w.writerow([method, task, _n_seeds(agg)] + [f"{agg[m][s]:.6f}" if m in agg else ""
+                                                         for m in keys for s in ("mean", "se")])
     return buf.getvalue()
 
 
 def plot_curves(cells: list[dict], out: Path, key: str = "episode_softspl") -> Path:
-    """SoftSPL over training frames, one panel per task, one line per method (mean over seeds)."""
+    """SoftSPL over training frames (``explore``: tiles visited), one panel per task, one line per
+    method (mean over seeds)."""
     by_task: dict[str, dict[str, list[tuple[np.ndarray, np.ndarray]]]] = {}
+    default_key = key
     for c in cells:
         path = Path(c["_dir"]) / "metrics.csv"
         if not path.exists():
             continue
+        key = CURVE_KEYS.get(c["task"], default_key)
         rows = [r for r in csv.DictReader(open(path)) if r.get(key, "") not in ("", None)]
         if rows:
             xs = np.array([float(r["frames"]) for r in rows])
@@ -108,7 +120,8 @@ def plot_curves(cells: list[dict], out: Path, key: str = "episode_softspl") -> P
             grid = np.linspace(0, min(s[0].max() for s in series), 50)
             ys = np.mean([np.interp(grid, x, y) for x, y in series], axis=0)
             ax.plot(grid, ys, label=f"{method} (n={len(series)})", lw=1.3)
-        ax.set_title(f"{task}: {key.replace('episode_', '')} of training episodes", fontsize=9)
+        name = CURVE_KEYS.get(task, default_key).replace("episode_", "")
+        ax.set_title(f"{task}: {name} of training episodes", fontsize=9)
         ax.set_xlabel("frames")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)

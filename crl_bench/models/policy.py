@@ -75,6 +75,10 @@ class ActorCritic(nn.Module):
         visual_size: output of the visual fc (and of the image-goal fc); default ``hidden_size``
             (habitat: 512).
         embed_size: size of the goal and previous-action embeddings (32 as habitat).
+        stop_logit_init: initial bias of action 0's (STOP's) logit; 0 is habitat's zero bias. A
+            negative value lowers the untrained policy's chance of stopping at once (with 6
+            actions, -3 gives P(STOP) ~ 0.01 instead of 1/6), so early episodes last long enough
+            to be learnt from.
 
     Attributes:
         encoder, visual_fc, goal_fc (ImageNav), goal_embed (PointNav: Linear(3, 32); ObjectNav:
@@ -93,6 +97,7 @@ class ActorCritic(nn.Module):
         *,
         visual_size: int | None = None,
         embed_size: int = 32,
+        stop_logit_init: float = 0.0,
     ):
         super().__init__()
         if goal is not None and goal not in GOAL_KEYS:
@@ -127,6 +132,8 @@ class ActorCritic(nn.Module):
         self.actor = nn.Linear(self.hidden_size, self.num_actions)
         self.critic = nn.Linear(self.hidden_size, 1)
         self._init_weights()
+        with torch.no_grad():
+            self.actor.bias[0] = float(stop_logit_init)
 
         if self.freeze_encoder:
             for p in self.encoder.parameters():

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 from crl_bench.envs.episodes import EPISODE_SET_SIZES, generate_episodes, load_episodes
-from crl_bench.registry import GOAL_TASKS, task_class
+from crl_bench.registry import EPISODE_TASKS, task_class
 from crl_bench.scenes.house import generate_house
 
 
-@pytest.mark.parametrize("task", GOAL_TASKS)
+@pytest.mark.parametrize("task", EPISODE_TASKS)
 @pytest.mark.parametrize("split", list(EPISODE_SET_SIZES))
 def test_regeneration_matches_committed(task, split):
     cls = task_class(task)
@@ -21,7 +21,7 @@ def test_regeneration_matches_committed(task, split):
     assert [e.__dict__ for e in fresh] == [e.__dict__ for e in committed[: len(fresh)]]
 
 
-@pytest.mark.parametrize("task", GOAL_TASKS)
+@pytest.mark.parametrize("task", EPISODE_TASKS)
 def test_episodes_valid(task):
     cls = task_class(task)
     eps = load_episodes(task, "val")
@@ -33,6 +33,9 @@ def test_episodes_valid(task):
         house = generate_house(e.split, e.house_index, cls.HOUSE_CONFIG)
         grid = house.grid(cls.AGENT_RADIUS)
         assert grid.is_navigable(np.array([e.start_position]))[0]
+        if not cls.HAS_GOAL:
+            assert e.goal == {} and e.start_geodesic_distance == 0.0 and e.reference_path == []
+            continue
         d = grid.distance_field(cls.goal_cells(house, grid, e.goal))
         start = grid.to_cell(np.array(e.start_position))
         assert np.isfinite(d[start[0], start[1]])

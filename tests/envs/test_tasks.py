@@ -167,3 +167,42 @@ def test_random_episodes_share_houses_and_respect_the_distance_range():
     assert houses[0] == houses[1] and houses[2] == houses[3] == houses[4]
     with pytest.raises(ValueError, match="episodes_per_house"):
         gym.make("CRL-PointNav-v0", split="train", episodes="random", episodes_per_house=0)
+
+
+def test_explore_coverage_reward_counts_new_tiles():
+    env = shared_env("CRL-Explore-v0", split="val", episodes="fixed", max_episode_steps=50)
+    env.reset(seed=0, options={"episode_index": 0})
+    total, last = 0.0, None
+    for a in [1] * 6 + [2, 2, 2, 2, 2, 2] + [1] * 6:
+        _, r, _, _, info = env.step(a)
+        total += float(r[0])
+        if a == 2:
+            assert float(r[0]) == 0.0  # turning in place visits no new tile
+        last = info
+    assert total == pytest.approx(0.1 * (float(last["tiles_visited"][0]) - 1), abs=1e-5)
+    assert total > 0
+
+
+def test_min_steps_per_house_keeps_the_house():
+    env = gym.make("CRL-PointNav-v0", split="train", episodes="random", episodes_per_house=1,
+                   min_steps_per_house=5, image_size=32, max_episode_steps=10)
+    try:
+        env.reset(seed=0)
+        house = env.unwrapped.loaded_houses[0]
+        for _ in range(3):  # episodes ended by STOP after 1 step: too few steps to change house
+            env.step(0)
+            env.reset()
+            assert env.unwrapped.loaded_houses[0] == house
+        for _ in range(5):
+            env.step(1)
+        changed = False
+        for _ in range(8):  # now each reset may draw a new house (random, so allow a repeat or two)
+            env.reset()
+            changed |= env.unwrapped.loaded_houses[0] != house
+            for _ in range(5):
+                env.step(1)
+        assert changed
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="min_steps_per_house"):
+        gym.make("CRL-PointNav-v0", split="train", episodes="random", min_steps_per_house=-1)
