@@ -277,26 +277,42 @@ class NavEnv(BaseEnv):
         """A start pose (and goal) drawn at random in a house: the ``episodes='random'`` mode."""
         house = generate_house(self.split, house_index, self.HOUSE_CONFIG)
         grid = house.grid(self.AGENT_RADIUS)
-        nav_cells = np.argwhere(grid.nav)
-        lo, hi = self.distance_range
         for _ in range(100):
             goal = self.sample_goal(house, grid, self._ep_rng) if self.HAS_GOAL else {}
             if goal is None:
                 continue
-            cand, dists = nav_cells, np.zeros(len(nav_cells))
-            if self.HAS_GOAL:  # one distance field per goal; the start is drawn among cells in range
-                field = self.goal_distance_field(house, grid, goal)
-                dists = field[nav_cells[:, 0], nav_cells[:, 1]]
-                ok = np.isfinite(dists) & (dists >= lo) & (dists <= hi)
-                cand, dists = nav_cells[ok], dists[ok]
-                if len(cand) == 0:
-                    continue
+            cand, dists = self._start_candidates(house, grid, goal)
+            if len(cand) == 0:
+                continue
             k = int(self._ep_rng.integers(len(cand)))
             xy = grid.to_world(cand[k])
             return Episode(f"{self.TASK_NAME}-{self.split}-{house_index:04d}-random", self.TASK_NAME, self.split,
                            house_index, (float(xy[0]), float(xy[1])), float(self._ep_rng.uniform(-np.pi, np.pi)),
                            goal, float(dists[k]), [])
         raise RuntimeError(f"could not sample an episode in house {self.split}/{house_index}")
+
+    def _start_candidates(self, house, grid, goal: dict) -> tuple[np.ndarray, np.ndarray]:
+        """Navigable cells (K, 2) whose geodesic distance to the goal lies in ``distance_range``, and
+        those distances; cached per house, goal and range (ObjectNav's goals repeat per house)."""
+        key = ("start_candidates", self.AGENT_RADIUS, self.distance_range, repr(sorted(goal.items())))
+        if key in house.cache:
+            return house.cache[key]
+        nav_key = ("nav_cells", self.AGENT_RADIUS)
+        if nav_key not in house.cache:
+            house.cache[nav_key] = np.argwhere(grid.nav)
+        nav_cells = house.cache[nav_key]
+        if not self.HAS_GOAL:
+            return nav_cells, np.zeros(len(nav_cells))
+        field = self.goal_distance_field(house, grid, goal)  # one field per goal; starts in range
+        dists = field[nav_cells[:, 0], nav_cells[:, 1]]
+        lo, hi = self.distance_range
+        ok = np.isfinite(dists) & (dists >= lo) & (dists <= hi)
+        out = (nav_cells[ok], dists[ok])
+        if len([k for k in house.cache if k[0] == "start_candidates"]) > 32:  # point goals rarely repeat
+            for k in [k for k in house.cache if k[0] == "start_candidates"]:
+                del house.cache[k]
+        house.cache[key] = out
+        return out
 
     def _initialize_episode(self, env_idx: torch.Tensor, options: dict):
         idx = [int(i) for i in env_idx.tolist()]
@@ -328,8 +344,9 @@ class NavEnv(BaseEnv):
         are categories, so episodes in a house share a few fields; Dijkstra costs ~40 ms)."""
         key = ("distance_field", self.AGENT_RADIUS, repr(sorted(goal.items())))
         if key not in house.cache:
-            if len(house.cache) > 32:  # bound the memory (~0.2 MB a field): point goals rarely repeat
-                for k in [k for k in house.cache if k[0] == "distance_field"]:
+            fields = [k for k in house.cache if k[0] == "distance_field"]
+            if len(fields) > 32:  # bound the memory (~0.2 MB a field): point goals rarely repeat
+                for k in fields:
                     del house.cache[k]
             house.cache[key] = grid.distance_field(self.goal_cells(house, grid, goal))
         return house.cache[key]

@@ -66,7 +66,10 @@ class ObjectNavEnv(NavEnv):
 
     @classmethod
     def sample_goal(cls, house, grid, rng):
-        present = [c for c in house.categories() if len(view_point_cells(house, grid, c)) > 0]
+        key = ("goal_categories", grid.resolution, grid.nav.shape, int(grid.nav.sum()))
+        if key not in house.cache:
+            house.cache[key] = [c for c in house.categories() if len(view_point_cells(house, grid, c)) > 0]
+        present = house.cache[key]
         if not present:
             return None
         return {"category": present[int(rng.integers(len(present)))]}

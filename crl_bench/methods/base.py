@@ -18,6 +18,7 @@ from crl_bench.augment import SimCLRAugment, SimCLRAugmentConfig
 from crl_bench.augment import to_float_chw as augment_to_float_chw
 from crl_bench.models.encoders import Encoder, ProjectionHead, make_encoder
 from crl_bench.profiles import PretrainConfig
+from crl_bench.rl import distributed
 from crl_bench.rl.ppo_math import info_nce
 
 
@@ -76,12 +77,16 @@ class Method:
 
 
 def fit_steps(optimizer: torch.optim.Optimizer, loss_fn, steps: int, after_step=None) -> float:
-    """``steps`` gradient steps on ``loss_fn()`` (which draws its own batch); the mean loss."""
+    """``steps`` gradient steps on ``loss_fn()`` (which draws its own batch); the mean loss.
+
+    Under ``torchrun`` the gradients are averaged over the workers before each step (DD-PPO).
+    """
     losses = []
     for _ in range(steps):
         loss = loss_fn()
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
+        distributed.average_gradients(distributed.optimizer_params(optimizer))
         optimizer.step()
         if after_step is not None:
             after_step()

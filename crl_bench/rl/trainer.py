@@ -6,6 +6,10 @@ compute GAE with bootstrap on truncation; run PPO epochs over minibatches of who
 let the method train its representation on the rollout's frames; log; checkpoint atomically
 every ``checkpoint_every`` updates. ``resume=True`` continues from the last checkpoint with the
 same frame count. The math (GAE, losses, normalisers) lives in :mod:`crl_bench.rl.ppo_math`.
+
+Under ``torchrun`` (:mod:`crl_bench.rl.distributed`) each worker collects from its own envs,
+gradients are averaged over workers (DD-PPO), frames count over all workers, and only rank 0
+writes files.
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ from crl_bench.envs.vector import BatchedEnv
 from crl_bench.methods.base import Method
 from crl_bench.models.policy import ActorCritic
 from crl_bench.profiles import PretrainConfig
+from crl_bench.rl import distributed
 from crl_bench.rl.ppo_math import DiscountedReturnNormalizer, ppo_losses
 from crl_bench.rl.storage import RolloutStorage, obs_spec_from_batch
 
@@ -63,12 +68,18 @@ class PPOTrainer:
         self.intrinsic = intrinsic
         self.device = device or resolve_device(cfg.device)
         self.num_envs = envs.num_envs
-        self.frames_per_update = cfg.rollout_steps * self.num_envs
+        self.dist = distributed.context()
+        self.frames_per_update = cfg.rollout_steps * self.num_envs * self.dist.world_size
         self.num_updates = math.ceil(cfg.total_frames / self.frames_per_update)
         self.optimizer = (torch.optim.Adam([p for p in policy.parameters() if p.requires_grad], lr=cfg.lr,
                                            eps=cfg.adam_eps) if policy is not None else None)
         self.reward_norm = DiscountedReturnNormalizer(self.num_envs, gamma=cfg.gamma)
-        self.generator = torch.Generator().manual_seed(cfg.seed)
+        self.generator = torch.Generator().manual_seed(distributed.worker_seed(cfg.seed))
+        if policy is not None:
+            distributed.broadcast_module(policy)
+        if method is not None:
+            for m in method.modules().values():
+                distributed.broadcast_module(m)
         self.update_idx = 0
         self.frames = 0
         self.metrics_path = self.run_dir / "metrics.csv"
@@ -77,16 +88,18 @@ class PPOTrainer:
     def train(self, resume: bool = False, progress: bool = True, stop_after: int | None = None) -> dict:
         """Run to ``cfg.total_frames`` (or ``stop_after`` more updates, to simulate a kill)."""
         self.run_dir.mkdir(parents=True, exist_ok=True)
-        (self.run_dir / "config.json").write_text(json.dumps(asdict(self.cfg), indent=2))
+        if self.dist.is_main:
+            (self.run_dir / "config.json").write_text(json.dumps(asdict(self.cfg), indent=2))
         if resume and (self.run_dir / CHECKPOINT).exists():
             self.load_checkpoint()
-        obs = self.envs.reset(seed=self.cfg.seed + 1000 * self.update_idx)
+        obs = self.envs.reset(seed=distributed.worker_seed(self.cfg.seed) + 1000 * self.update_idx)
         if self.method is not None and getattr(self.method, "needs_warmup", False):
             obs = self._warmup(obs)
         storage = RolloutStorage(self.cfg.rollout_steps, self.num_envs, obs_spec_from_batch(obs),
                                  hidden_size=self.policy.hidden_size if self.policy else 1, device=self.device)
         storage.reset(obs, self.policy.initial_state(self.num_envs) if self.policy else None)
-        bar = tqdm(total=self.num_updates, initial=self.update_idx, disable=not progress, unit="update",
+        bar = tqdm(total=self.num_updates, initial=self.update_idx, disable=not progress or not self.dist.is_main,
+                   unit="update",
                    desc=f"{self.cfg.method} {self.envs.task}")
         done_updates = 0
         while self.update_idx < self.num_updates:
@@ -195,6 +208,7 @@ class PPOTrainer:
                                          f"{self._last_good()}")
                 self.optimizer.zero_grad(set_to_none=True)
                 loss.backward()
+                distributed.average_gradients(self.policy.parameters())
                 nn.utils.clip_grad_norm_(self.policy.parameters(), cfg.max_grad_norm)
                 self.optimizer.step()
                 for k, v in losses.items():
@@ -215,6 +229,8 @@ class PPOTrainer:
                 else "no checkpoint was written yet")
 
     def _log(self, row: dict) -> None:
+        if not self.dist.is_main:
+            return
         if self.cfg.wandb:
             self._wandb().log(row, step=row["frames"])
         new = not self.metrics_path.exists()
@@ -260,11 +276,15 @@ class PPOTrainer:
         return state
 
     def save_checkpoint(self) -> Path:
-        """Atomically write everything needed to resume."""
+        """Atomically write everything needed to resume (rank 0 only; the others wait for it)."""
         path = self.run_dir / CHECKPOINT
+        if not self.dist.is_main:
+            distributed.barrier()
+            return path
         path.parent.mkdir(parents=True, exist_ok=True)
         save_state(path, self._state(), {"update": self.update_idx, "frames": self.frames,
                                          "config": asdict(self.cfg)})
+        distributed.barrier()
         return path
 
     def load_checkpoint(self) -> None:

@@ -162,8 +162,10 @@ def test_processes_truncate_and_autoreset(explore2):
         assert info["elapsed_steps"].tolist() == [t % 10] * 2  # 0: reset in the same step
         if t % 10 == 0:
             ep = info["episode"]
-            assert "success" not in ep and ep["length"].tolist() == [10, 10] and ep["return"].tolist() == [0, 0]
+            assert "success" not in ep and ep["length"].tolist() == [10, 10]
             assert (ep["tiles_visited"] >= 1).all()
+            # explore's dense reward is coverage: 0.1 per tile after the start tile
+            assert torch.allclose(ep["return"].float(), 0.1 * (ep["tiles_visited"].float() - 1), atol=1e-4)
             assert info["final_obs"]["rgb"].shape == (2, 64, 64, 3)
             assert not torch.equal(info["final_obs"]["rgb"], obs["rgb"])
         else:
