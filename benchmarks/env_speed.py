@@ -13,6 +13,8 @@ Measured in one run (see ``benchmarks/README.md`` for what each column means):
    is converted to a numpy array every step. ``gym.make`` + the first ``reset`` are also timed in a
    fresh ``python -c`` process (the first render of a process compiles shaders: seconds).
 3. env/raw: the fraction of the raw render rate the env keeps.
+   **miniworld** (``--measure ... miniworld``): MiniWorld's ``MiniWorld-FourRooms-v0`` at the same
+   resolution, headless (``benchmarks/peers.py``), random turn/forward steps, in the same rotation.
 4. ``--processes P``: both loops again in P ``forkserver`` worker processes at once (each on its own
    copy); the total rate is the sum of the workers' rates.
 5. ``--sweep-threads``: the env loop for torch threads {1, 2} x ``LP_NUM_THREADS`` {unset, 1, 2}, each
@@ -42,6 +44,9 @@ import traceback
 from pathlib import Path
 
 from crl_bench.registry import TASKS  # noqa: E402  (the live task registry)
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from peers import MiniWorldLoop  # noqa: E402
 
 RANDOM_ACTIONS = (1, 2, 3)  # MOVE_FORWARD, TURN_LEFT, TURN_RIGHT
 AGENT_RADIUS = 0.18  # NavEnv.AGENT_RADIUS: the grid the agent walks on
@@ -265,13 +270,15 @@ def measure_size(task: str, split: str, index: int, size: int, steps: int, warmu
     """Raw and env loops in this process at one image size; timed runs interleave raw/env per repeat."""
     raw = RawLoop(split, index, size, warmup + steps * repeats, seed) if "raw" in which else None
     env = EnvLoop(task, split, index, size, seed) if "env" in which else None
+    mw = MiniWorldLoop(size, seed) if "miniworld" in which else None
+    loops = (("raw", raw), ("env", env), ("miniworld", mw))
     t_warm = {}
-    for name, loop in (("raw", raw), ("env", env)):
+    for name, loop in loops:
         if loop is not None:
             t_warm[name] = loop.run(warmup)
-    times: dict[str, list[float]] = {"raw": [], "env": []}
+    times: dict[str, list[float]] = {"raw": [], "env": [], "miniworld": []}
     for _ in range(repeats):
-        for name, loop in (("raw", raw), ("env", env)):
+        for name, loop in loops:
             if loop is not None:
                 times[name].append(loop.run(steps))
     out: dict = {"size": size}
@@ -284,9 +291,16 @@ def measure_size(task: str, split: str, index: int, size: int, steps: int, warmu
                       "reset_s_in_process": env.reset_s, "warmup_s": t_warm["env"], "rgb_shape": list(env.rgb_shape),
                       "episode_resets": env.resets, "mean_pixel": float(env.last.mean())}
         env.close()
+    if mw is not None:
+        out["miniworld"] = {**_rates(steps, times["miniworld"]), "setup_s": mw.setup_s, "warmup_s": t_warm["miniworld"],
+                            "rgb_shape": list(mw.rgb_shape), "episode_resets": mw.resets,
+                            "mean_pixel": float(mw.last.mean())}
+        mw.close()
     if raw is not None and env is not None:
         out["ratio_env_over_raw"] = out["env"]["fps"] / out["raw"]["fps"]
         out["env_overhead_ms"] = out["env"]["ms_per_frame"] - out["raw"]["ms_per_frame"]
+    if mw is not None and env is not None:
+        out["ratio_env_over_miniworld"] = out["env"]["fps"] / out["miniworld"]["fps"]
     return out
 
 
@@ -335,7 +349,7 @@ def _worker(kind: str, task: str, split: str, index: int, size: int, steps: int,
 
         torch.set_num_threads(torch_threads)
         loop = (RawLoop(split, index, size, warmup + steps, seed) if kind == "raw"
-                else EnvLoop(task, split, index, size, seed))
+                else MiniWorldLoop(size, seed) if kind == "miniworld" else EnvLoop(task, split, index, size, seed))
         loop.run(warmup)
         barrier.wait(timeout=900)
         start = time.monotonic()
@@ -350,7 +364,7 @@ def _worker(kind: str, task: str, split: str, index: int, size: int, steps: int,
 
 def measure_parallel(kind: str, processes: int, task: str, split: str, index: int, size: int, steps: int,
                      warmup: int, seed: int = 0, torch_threads: int = 1) -> dict:
-    """``kind`` ('raw' or 'env') loops in ``processes`` forkserver workers timed over the same window."""
+    """``kind`` ('raw', 'env' or 'miniworld') loops in ``processes`` forkserver workers timed over the same window."""
     import multiprocessing as mp
 
     ctx = mp.get_context("forkserver")
@@ -422,14 +436,15 @@ def format_report(data: dict) -> str:
               f"- torch threads {m['torch_threads']}, LP_NUM_THREADS {m['LP_NUM_THREADS']}; "
               f"{c['steps']} timed steps x {c['repeats']} run(s) after {c['warmup']} warm-up steps", ""]
     res = data["results"]
-    if any("raw" in r or "env" in r for r in res):
-        lines += ["| size | raw SAPIEN frames/s | env steps/s | env/raw | raw ms/frame | env ms/step | "
-                  "env overhead ms/step |",
-                  "|---:|---:|---:|---:|---:|---:|---:|"]
+    if any("raw" in r or "env" in r or "miniworld" in r for r in res):
+        lines += ["| size | raw SAPIEN frames/s | env steps/s | env/raw | MiniWorld steps/s | env/MiniWorld | "
+                  "raw ms/frame | env ms/step | env overhead ms/step |",
+                  "|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
         for r in res:
-            raw, env = r.get("raw"), r.get("env")
+            raw, env, mw = r.get("raw"), r.get("env"), r.get("miniworld")
             lines.append(f"| {r['size']} | {_f(raw and raw['fps'])} | {_f(env and env['fps'])} | "
-                         f"{_f(r.get('ratio_env_over_raw'), 2)} | {_f(raw and raw['ms_per_frame'], 2)} | "
+                         f"{_f(r.get('ratio_env_over_raw'), 2)} | {_f(mw and mw['fps'])} | "
+                         f"{_f(r.get('ratio_env_over_miniworld'), 2)} | {_f(raw and raw['ms_per_frame'], 2)} | "
                          f"{_f(env and env['ms_per_frame'], 2)} | {_f(r.get('env_overhead_ms'), 2)} |")
         lines.append("")
     if any("startup" in r for r in res):
@@ -445,10 +460,11 @@ def format_report(data: dict) -> str:
         lines.append("")
     if any("parallel" in r for r in res):
         p = next(r["parallel"] for r in res if "parallel" in r)
-        n = p.get("raw", p.get("env"))["processes"]
+        n = next(iter(p.values()))["processes"]
         lines += [f"{n} worker processes (forkserver), total = sum of the workers' rates:", "",
-                  f"| size | raw frames/s, {n} procs | raw scaling | env steps/s, {n} procs | env scaling | env/raw |",
-                  "|---:|---:|---:|---:|---:|---:|"]
+                  f"| size | raw frames/s, {n} procs | raw scaling | env steps/s, {n} procs | env scaling | env/raw | "
+                  f"MiniWorld steps/s, {n} procs | env/MiniWorld |",
+                  "|---:|---:|---:|---:|---:|---:|---:|---:|"]
         for r in res:
             p = r.get("parallel")
             if not p:
@@ -457,8 +473,11 @@ def format_report(data: dict) -> str:
             sraw = praw and "raw" in r and praw["total_fps"] / r["raw"]["fps"]
             senv = penv and "env" in r and penv["total_fps"] / r["env"]["fps"]
             ratio = praw and penv and penv["total_fps"] / praw["total_fps"]
+            pmw = p.get("miniworld")
+            rmw = pmw and penv and penv["total_fps"] / pmw["total_fps"]
             lines.append(f"| {r['size']} | {_f(praw and praw['total_fps'])} | {_f(sraw or None, 2)}x | "
-                         f"{_f(penv and penv['total_fps'])} | {_f(senv or None, 2)}x | {_f(ratio or None, 2)} |")
+                         f"{_f(penv and penv['total_fps'])} | {_f(senv or None, 2)}x | {_f(ratio or None, 2)} | "
+                         f"{_f(pmw and pmw['total_fps'])} | {_f(rmw or None, 2)} |")
         lines.append("")
     if data.get("sweep"):
         sizes = list(data["sweep"][0]["env_fps"])
@@ -494,8 +513,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sweep-torch", type=int, nargs="+", default=list(SWEEP_TORCH), help="torch threads to sweep")
     p.add_argument("--sweep-lp", nargs="+", default=["unset" if v is None else str(v) for v in SWEEP_LP],
                    help="LP_NUM_THREADS values to sweep ('unset': lavapipe's default; 0: render on the calling thread)")
-    p.add_argument("--measure", nargs="+", choices=("raw", "env", "startup"), default=["raw", "env", "startup"],
-                   help="which single-process measurements to run")
+    p.add_argument("--measure", nargs="+", choices=("raw", "env", "miniworld", "startup"),
+                   default=["raw", "env", "startup"],
+                   help="which measurements to run (miniworld: MiniWorld-FourRooms-v0 at the same size)")
     p.add_argument("--json", type=Path, default=None, help="write the results here")
     p.add_argument("--quiet", action="store_true", help="do not print the report")
     return p
@@ -511,7 +531,7 @@ def run_benchmark(args: argparse.Namespace) -> dict:
     results = []
     if not args.sweep_only:
         for size in args.size:
-            which = tuple(w for w in ("raw", "env") if w in args.measure)
+            which = tuple(w for w in ("raw", "env", "miniworld") if w in args.measure)
             r = (measure_size(args.task, args.split, args.index, size, args.steps, args.warmup, args.repeats,
                               args.seed, which) if which else {"size": size})
             if "startup" in args.measure:
@@ -519,7 +539,8 @@ def run_benchmark(args: argparse.Namespace) -> dict:
             if args.processes > 1:
                 r["parallel"] = {kind: measure_parallel(kind, args.processes, args.task, args.split, args.index,
                                                         size, args.steps, args.warmup, args.seed, args.torch_threads)
-                                 for kind in ("raw", "env") if kind in args.measure or not which}
+                                 for kind in ("raw", "env", "miniworld") if kind in args.measure
+                                 or (not which and kind != "miniworld")}
             results.append(r)
     data = {"machine": machine, "config": config, "results": results}
     if args.sweep_threads or args.sweep_only:
@@ -532,7 +553,7 @@ def run_benchmark(args: argparse.Namespace) -> dict:
 
 def _check_finite(data: dict) -> None:
     for r in data["results"]:
-        for k in ("raw", "env"):
+        for k in ("raw", "env", "miniworld"):
             if k in r and not (math.isfinite(r[k]["fps"]) and r[k]["fps"] > 0):
                 raise RuntimeError(f"bad {k} rate at size {r['size']}: {r[k]['fps']}")
 

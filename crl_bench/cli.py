@@ -180,10 +180,13 @@ def run(method: list[str] = ["crl"], task: list[str] = ["objectnav"],  # noqa: B
         image_size: override the profile's image size.
     """
     from crl_bench.harness.run import run as run_grid
+    from crl_bench.rl.distributed import context
 
-    print(run_grid(method, task, profile, seeds, encoder, out, freeze=not no_freeze, weights=weights,
-                   image_size=image_size))
-    print(f"\nwrote {out / 'results.md'}, results.csv, results.json, training_curves.png")
+    table = run_grid(method, task, profile, seeds, encoder, out, freeze=not no_freeze, weights=weights,
+                     image_size=image_size)
+    if context().is_main:  # under torchrun, rank 0 reports
+        print(table)
+        print(f"\nwrote {out / 'results.md'}, results.csv, results.json, training_curves.png")
     return 0
 
 

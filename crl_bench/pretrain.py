@@ -19,6 +19,7 @@ from crl_bench.methods import method_class
 from crl_bench.models.encoders import make_encoder
 from crl_bench.models.policy import ActorCritic
 from crl_bench.profiles import PretrainConfig
+from crl_bench.rl import distributed
 from crl_bench.rl.trainer import PPOTrainer, resolve_device
 
 GOAL_KEY = {"pointnav": "pointgoal_with_gps_compass", "objectnav": "objectgoal", "imagenav": "imagegoal",
@@ -38,6 +39,7 @@ def run_pretraining(cfg: PretrainConfig, out: Path, resume: bool = False, weight
     from crl_bench.envs.vector import make_vector_env
 
     out = Path(out)
+    dctx = distributed.init_from_environment(cfg.device)
     device = resolve_device(cfg.device)
     torch.manual_seed(cfg.seed)
     set_learner_threads()
@@ -51,7 +53,8 @@ def run_pretraining(cfg: PretrainConfig, out: Path, resume: bool = False, weight
     env_kwargs = {"max_episode_steps": cfg.max_episode_steps, "image_size": cfg.image_size}
     if task != "explore":
         env_kwargs["episodes"] = "random"  # downstream training draws fresh episodes in the train houses
-    envs = make_vector_env(task, cfg.num_envs, seed=cfg.seed, backend=cfg.backend, split=split, **env_kwargs)
+    envs = make_vector_env(task, cfg.num_envs, seed=distributed.worker_seed(cfg.seed), backend=cfg.backend,
+                           split=split, **env_kwargs)
     try:
         policy = None
         if cls.uses_policy:
@@ -65,7 +68,10 @@ def run_pretraining(cfg: PretrainConfig, out: Path, resume: bool = False, weight
     finally:
         envs.close()
     if summary["finished"]:
-        summary.update(_export(method, cfg, out, frames=summary["frames"]))
+        if dctx.is_main:
+            summary.update(_export(method, cfg, out, frames=summary["frames"]))
+        distributed.barrier()
+        summary.setdefault("encoder_dir", str(out / "encoder"))
     return summary
 
 

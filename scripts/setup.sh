@@ -21,7 +21,7 @@ install_renderer() {
     echo "setup: no apt-get; install Mesa's Vulkan drivers >= 24.3 (lavapipe) by hand" >&2
     return 0
   fi
-  if mesa_ok && dpkg-query -W libvulkan1 >/dev/null 2>&1; then
+  if mesa_ok && dpkg-query -W libvulkan1 libegl1 libegl-mesa0 >/dev/null 2>&1; then
     echo "setup: mesa-vulkan-drivers $(dpkg-query -W -f='${Version}' mesa-vulkan-drivers) already installed"
     return 0
   fi
@@ -33,10 +33,12 @@ install_renderer() {
       echo "deb http://deb.debian.org/debian bookworm-backports main" | $SUDO tee /etc/apt/sources.list.d/bookworm-backports.list >/dev/null
     fi
     $SUDO apt-get update -q
-    $SUDO apt-get install -y -q -t bookworm-backports mesa-vulkan-drivers libvulkan1
+    # (EGL + llvmpipe: MiniWorld's headless OpenGL, the peer simulator of benchmarks/env_speed.py)
+    $SUDO apt-get install -y -q -t bookworm-backports mesa-vulkan-drivers libvulkan1 libegl1 libegl-mesa0 \
+      libgl1-mesa-dri
   else
     $SUDO apt-get update -q
-    $SUDO apt-get install -y -q mesa-vulkan-drivers libvulkan1
+    $SUDO apt-get install -y -q mesa-vulkan-drivers libvulkan1 libegl1 libegl-mesa0 libgl1-mesa-dri
   fi
   if ! mesa_ok; then
     echo "setup: mesa-vulkan-drivers is older than 24.3; SAPIEN will not render on the CPU" >&2

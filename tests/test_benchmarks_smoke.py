@@ -57,3 +57,13 @@ def test_env_speed_runs_end_to_end(env_speed, tmp_path):
     report = env_speed.format_report(data)
     assert "| size | raw SAPIEN frames/s | env steps/s | env/raw |" in report
     assert "| 32 |" in report
+
+
+def test_miniworld_side_by_side(env_speed):
+    data = env_speed.main(["--size", "32", "--steps", "10", "--warmup", "2", "--measure", "env", "miniworld",
+                           "--quiet"], allow_reexec=False)
+    (r,) = data["results"]
+    mw = r["miniworld"]
+    assert mw["rgb_shape"] == [32, 32, 3] and mw["mean_pixel"] > 0 and mw["fps"] > 0
+    assert r["ratio_env_over_miniworld"] == pytest.approx(r["env"]["fps"] / mw["fps"])
+    assert "| MiniWorld steps/s | env/MiniWorld |" in env_speed.format_report(data)

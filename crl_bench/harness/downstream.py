@@ -24,6 +24,7 @@ from crl_bench.models.policy import ActorCritic
 from crl_bench.pretrain import GOAL_KEY, set_learner_threads
 from crl_bench.profiles import DownstreamConfig
 from crl_bench.registry import task_class
+from crl_bench.rl import distributed
 from crl_bench.rl.trainer import PPOTrainer, resolve_device
 
 DOWNSTREAM_TASKS = ("imagenav", "objectnav", "pointnav", "explore")
@@ -92,6 +93,7 @@ def run_cell(cfg: DownstreamConfig, encoder_dir: Path | None, cell_dir: Path, pr
     if done.exists():
         return json.loads(done.read_text())
     start = time.perf_counter()
+    dctx = distributed.init_from_environment(cfg.device)
     device = resolve_device(cfg.device)
     torch.manual_seed(cfg.seed)
     set_learner_threads()
@@ -102,16 +104,20 @@ def run_cell(cfg: DownstreamConfig, encoder_dir: Path | None, cell_dir: Path, pr
                       "episodes_per_house": cfg.episodes_per_house, "min_steps_per_house": cfg.min_steps_per_house}
         if cfg.train_distance is not None:
             env_kwargs["distance_range"] = tuple(cfg.train_distance)
-        envs = make_vector_env(cfg.task, cfg.num_envs, seed=cfg.seed, backend=cfg.backend, split="train",
-                               **env_kwargs)
+        envs = make_vector_env(cfg.task, cfg.num_envs, seed=distributed.worker_seed(cfg.seed), backend=cfg.backend,
+                               split="train", **env_kwargs)
         try:
             PPOTrainer(cfg, envs, policy, None, cell_dir, intrinsic=False, device=device).train(
                 resume=True, progress=progress)
         finally:
             envs.close()
-        save_state(policy_path, {"policy": policy.state_dict()}, {"config": asdict(cfg)})
+        if dctx.is_main:
+            save_state(policy_path, {"policy": policy.state_dict()}, {"config": asdict(cfg)})
     else:
         policy.load_state_dict(load_state(policy_path)[0]["policy"])
+    if not dctx.is_main:  # rank 0 evaluates; the other workers wait for its results
+        distributed.barrier()
+        return json.loads(done.read_text())
     env = make_eval_env(cfg.task, cfg.eval_split, image_size=cfg.image_size, max_episode_steps=cfg.max_episode_steps)
     try:
         records = evaluate(env, PolicyAgent(policy, seed=cfg.seed), eval_episode_indices(cfg), seed=cfg.seed,
@@ -126,6 +132,7 @@ def run_cell(cfg: DownstreamConfig, encoder_dir: Path | None, cell_dir: Path, pr
     tmp = done.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(results, indent=2))
     tmp.replace(done)
+    distributed.barrier()
     return results
 
 

@@ -14,6 +14,7 @@ from crl_bench.harness.downstream import DOWNSTREAM_TASKS, run_cell
 from crl_bench.harness.tables import find_cells, markdown_table, write_tables
 from crl_bench.methods import METHODS, method_class
 from crl_bench.profiles import get_downstream_profile, get_profile
+from crl_bench.rl import distributed
 
 DOWNSTREAM_METHODS = tuple(METHODS) + ("scratch",)
 """Every pretraining method plus ``scratch``."""
@@ -68,5 +69,6 @@ def run(methods: list[str], tasks: list[str], profile: str = "small", seeds: int
                          progress=progress)
     cells = [c for c in find_cells([out / "cells"])
              if c["method"] in methods and c["task"] in tasks]
-    write_tables(cells, out)
+    if distributed.context().is_main:
+        write_tables(cells, out)
     return markdown_table(cells)
