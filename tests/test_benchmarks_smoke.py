@@ -67,3 +67,16 @@ def test_miniworld_side_by_side(env_speed):
     assert mw["rgb_shape"] == [32, 32, 3] and mw["mean_pixel"] > 0 and mw["fps"] > 0
     assert r["ratio_env_over_miniworld"] == pytest.approx(r["env"]["fps"] / mw["fps"])
     assert "| MiniWorld steps/s | env/MiniWorld |" in env_speed.format_report(data)
+
+
+def test_pretrain_speed_runs_end_to_end(tmp_path):
+    spec = importlib.util.spec_from_file_location("pretrain_speed", SCRIPT.with_name("pretrain_speed.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    data = module.main(["--encoders", "small_cnn", "--updates", "2", "--profile", "smoke",
+                        "--json", str(tmp_path / "p.json")])
+    (r,) = data["results"]
+    assert r["encoder"] == "small_cnn" and r["updates"] == 2
+    assert r["median_fps"] > 0 and r["peak_rss_learner_mib"] > 100 and r["peak_rss_env_worker_mib"] > 100
+    assert 0 < r["median_render_s"] <= r["median_env_s"]  # the workers' render time is part of stepping
+    assert "| small_cnn |" in module.format_report(data)

@@ -12,6 +12,7 @@ Moves that would leave the navigable area do not happen (no sliding, as habitat'
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import gymnasium as gym
@@ -433,8 +434,11 @@ class NavEnv(BaseEnv):
 
     # ------------------------------------------------------------------ obs / info / reward
     def render_rgb(self) -> torch.Tensor:
-        """Render the agent camera of every env: (N, H, W, 3) uint8."""
-        return self._get_obs_sensor_data()["rgb"]["rgb"]
+        """Render the agent camera of every env: (N, H, W, 3) uint8 (time added to ``render_seconds``)."""
+        t = time.perf_counter()
+        rgb = self._get_obs_sensor_data()["rgb"]["rgb"]
+        self.render_seconds = getattr(self, "render_seconds", 0.0) + time.perf_counter() - t
+        return rgb
 
     def get_obs(self, info: dict | None = None, unflattened: bool = False):
         if info is None:

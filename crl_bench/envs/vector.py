@@ -271,6 +271,17 @@ class BatchedEnv:
             return attr(*args, **kwargs) if callable(attr) else attr
         return _batch_results(self._vec.call(name, *args, **kwargs))
 
+    def render_seconds(self) -> float:
+        """Seconds the envs have spent rendering so far, averaged over worker processes (they render
+        in parallel, so this is the wall time rendering took); 0 for envs that do not count it."""
+        try:
+            t = self.call("render_seconds")
+        except AttributeError:
+            return 0.0
+        if isinstance(t, (int, float, torch.Tensor)):
+            return float(torch.as_tensor(t, dtype=torch.float64).mean())
+        return 0.0
+
     def close(self) -> None:
         """Close the envs (and worker processes); idempotent."""
         if not self.closed:

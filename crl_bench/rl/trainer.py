@@ -137,6 +137,7 @@ class PPOTrainer:
         finished: dict[str, list[float]] = {}
         rewards = []
         t_env = t_reward = 0.0
+        render0 = self._render_seconds()
         for _ in range(self.cfg.rollout_steps):
             obs, state, prev_actions, starts = storage.step_inputs()
             if self.policy is not None:
@@ -170,7 +171,13 @@ class PPOTrainer:
                 if bool(done.any()):
                     finished.setdefault(k, []).extend(v[done].float().tolist())
         means = {k: sum(v) / len(v) for k, v in finished.items() if v}
-        return means, sum(rewards) / len(rewards), {"env_s": t_env, "reward_s": t_reward}
+        render = self._render_seconds() - render0
+        return means, sum(rewards) / len(rewards), {"env_s": t_env, "render_s": render,
+                                                    "simulate_s": max(0.0, t_env - render), "reward_s": t_reward}
+
+    def _render_seconds(self) -> float:
+        fn = getattr(self.envs, "render_seconds", None)
+        return float(fn()) if callable(fn) else 0.0
 
     def _warmup(self, obs: dict) -> dict:
         """Random-agent steps whose frames initialise a method's observation statistics (RND)."""
