@@ -14,6 +14,8 @@ Example::
 
     python benchmarks/pretrain_speed.py --encoders small_cnn resnet18_gn resnet50_gn --updates 4 \\
         --json runs/bench/pretrain_speed.json
+    python benchmarks/pretrain_speed.py --profile paper --encoders resnet50_gn --backend gpu --num-envs 256 \\
+        --updates 4     # paper-scale CRL on a GPU (frames/s -> hours for 10M frames)
 """
 
 from __future__ import annotations
@@ -34,12 +36,12 @@ SCRIPT = Path(__file__).resolve()
 TIMES = ("env_s", "render_s", "simulate_s", "reward_s", "learn_s")
 
 
-def run_one(encoder: str, updates: int, profile: str, out: Path) -> dict:
+def run_one(encoder: str, updates: int, profile: str, out: Path, overrides: dict | None = None) -> dict:
     """One short pretraining run in this process; the per-update medians and peak memory."""
     from crl_bench.pretrain import run_pretraining
     from crl_bench.profiles import get_profile
 
-    base = get_profile(profile, method="crl")
+    base = get_profile(profile, method="crl", **(overrides or {}))
     cfg = base.replace(encoder=encoder, total_frames=updates * base.num_envs * base.rollout_steps,
                        checkpoint_every=10**6)
     run_pretraining(cfg, out, progress=False)
@@ -74,12 +76,17 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--encoders", nargs="+", default=["small_cnn", "resnet18_gn", "resnet50_gn"])
     p.add_argument("--updates", type=int, default=4, help="PPO updates per encoder (the first is not timed)")
     p.add_argument("--profile", default="small", help="pretraining profile the runs start from")
+    p.add_argument("--backend", default=None, help="override the profile's env backend (cpu, gpu)")
+    p.add_argument("--num-envs", type=int, default=None, help="override the profile's number of envs")
+    p.add_argument("--device", default=None, help="override the learner's device (cpu, cuda)")
     p.add_argument("--json", type=Path, default=None)
     p.add_argument("--one", default=None, help=argparse.SUPPRESS)  # internal: run one encoder here
     p.add_argument("--out", type=Path, default=None, help=argparse.SUPPRESS)
     args = p.parse_args(argv)
+    overrides = {k: v for k, v in (("backend", args.backend), ("num_envs", args.num_envs), ("device", args.device))
+                 if v is not None}
     if args.one:
-        res = run_one(args.one, args.updates, args.profile, args.out)
+        res = run_one(args.one, args.updates, args.profile, args.out, overrides)
         print("RESULT " + json.dumps(res))
         return res
     results = []
@@ -87,12 +94,15 @@ def main(argv: list[str] | None = None) -> dict:
         with tempfile.TemporaryDirectory() as tmp:
             cmd = [sys.executable, str(SCRIPT), "--one", enc, "--updates", str(args.updates), "--profile",
                    args.profile, "--out", str(Path(tmp) / "run")]
+            for k, v in overrides.items():
+                cmd += [f"--{k.replace('_', '-')}", str(v)]
             proc = subprocess.run(cmd, capture_output=True, text=True)
             lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT ")]
             if proc.returncode != 0 or not lines:
                 raise RuntimeError(f"{' '.join(cmd)} failed:\n{proc.stderr[-3000:]}")
             results.append(json.loads(lines[-1][len("RESULT "):]))
     data = {"date": _dt.datetime.now().astimezone().isoformat(timespec="seconds"), "profile": args.profile,
+            "overrides": overrides,
             "loadavg": [round(x, 2) for x in os.getloadavg()], "results": results}
     print(format_report(data))
     if args.json is not None:

@@ -80,3 +80,15 @@ def test_pretrain_speed_runs_end_to_end(tmp_path):
     assert r["median_fps"] > 0 and r["peak_rss_learner_mib"] > 100 and r["peak_rss_env_worker_mib"] > 100
     assert 0 < r["median_render_s"] <= r["median_env_s"]  # the workers' render time is part of stepping
     assert "| small_cnn |" in module.format_report(data)
+
+
+def test_scale_speed_cpu_backend():
+    spec = importlib.util.spec_from_file_location("scale_speed", SCRIPT.with_name("scale_speed.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    data = module.main(["--backend", "cpu", "--num-envs", "1", "2", "--size", "32", "--steps", "5", "--warmup", "1"])
+    assert [r["num_envs"] for r in data["results"]] == [1, 2]
+    for r in data["results"]:
+        assert r["steps_per_s"] > 0 and r["rgb_shape"] == [r["num_envs"], 32, 32, 3] and r["mean_pixel"] > 0
+    assert data["results"][1]["distinct_first_frames"] == 2  # two workers, two different houses / poses
+    assert "| 2 |" in module.format_report(data)

@@ -173,6 +173,7 @@ class NavEnv(BaseEnv):
     # ------------------------------------------------------------------ scene
     def _load_scene(self, options: dict):
         houses = self._pending_houses or [self._house_pool[0]] * self.num_envs
+        self._render_cache = None  # a new scene: the last frame no longer applies
         self.loaded_houses = list(houses)
         self.houses = [generate_house(self.split, h, self.HOUSE_CONFIG) for h in houses]
         for i, house in enumerate(self.houses):
@@ -427,17 +428,27 @@ class NavEnv(BaseEnv):
         return Pose.create_from_pq(p=p, q=q)
 
     def _update_camera(self, pose: Pose | None = None) -> None:
-        self.camera_mount.set_pose(pose if pose is not None else
-                                   self.camera_pose(self.agent_pos, self.agent_heading, self.agent_pitch))
+        pose = pose if pose is not None else self.camera_pose(self.agent_pos, self.agent_heading, self.agent_pitch)
+        self.camera_mount.set_pose(pose)
+        self._camera_raw_pose = pose.raw_pose.clone()
         if self.gpu_sim_enabled:
             self.scene._gpu_apply_all()
 
     # ------------------------------------------------------------------ obs / info / reward
     def render_rgb(self) -> torch.Tensor:
-        """Render the agent camera of every env: (N, H, W, 3) uint8 (time added to ``render_seconds``)."""
+        """Render the agent camera of every env: (N, H, W, 3) uint8 (time added to ``render_seconds``).
+
+        The scenes are static, so when no camera moved since the last render (STOP, a forward
+        step blocked by a wall) the last frame is returned again instead of rendering it anew.
+        """
+        pose = getattr(self, "_camera_raw_pose", None)
+        cache = getattr(self, "_render_cache", None)
+        if pose is not None and cache is not None and cache[0].shape == pose.shape and torch.equal(cache[0], pose):
+            return cache[1].clone()
         t = time.perf_counter()
         rgb = self._get_obs_sensor_data()["rgb"]["rgb"]
         self.render_seconds = getattr(self, "render_seconds", 0.0) + time.perf_counter() - t
+        self._render_cache = (pose.clone(), rgb.clone()) if pose is not None else None
         return rgb
 
     def get_obs(self, info: dict | None = None, unflattened: bool = False):

@@ -206,3 +206,22 @@ def test_min_steps_per_house_keeps_the_house():
         env.close()
     with pytest.raises(ValueError, match="min_steps_per_house"):
         gym.make("CRL-PointNav-v0", split="train", episodes="random", min_steps_per_house=-1)
+
+
+def test_unmoved_camera_reuses_the_last_frame_exactly():
+    env = gym.make("CRL-PointNav-v0", split="val", image_size=48, max_episode_steps=50)
+    try:
+        base = env.unwrapped
+        obs, _ = env.reset(seed=0, options={"episode_index": 0})
+        before = base.render_seconds
+        obs2, *_ = env.step(STOP)  # STOP leaves the camera where it was: no new render
+        assert base.render_seconds == before
+        assert torch.equal(obs2["rgb"], obs["rgb"])
+        base._render_cache = None  # a forced render of the same pose gives the same pixels
+        assert torch.equal(base.render_rgb(), obs["rgb"])
+        assert base.render_seconds > before
+        obs3, _ = env.reset(seed=0, options={"episode_index": 1})
+        obs4, *_ = env.step(TURN_LEFT)  # the camera turned: a new frame
+        assert not torch.equal(obs4["rgb"], obs3["rgb"])
+    finally:
+        env.close()
