@@ -243,6 +243,8 @@ class EnvLoop:
         """Take ``n`` steps; seconds taken, not counting resets at episode ends."""
         actions = self.rng.choice(RANDOM_ACTIONS, size=n)
         reset_time = 0.0
+        base = self.env.unwrapped
+        renders0 = getattr(base, "render_count", 0)
         t0 = time.perf_counter()
         for a in actions:
             obs, _, terminated, truncated, _ = self.env.step(int(a))
@@ -250,9 +252,13 @@ class EnvLoop:
             if bool(terminated) or bool(truncated):
                 tr = time.perf_counter()
                 self.resets += 1
+                renders0 += 1  # the reset's frame is not a step's
                 self.env.reset(seed=self.seed + self.resets)
                 reset_time += time.perf_counter() - tr
-        return time.perf_counter() - t0 - reset_time
+        seconds = time.perf_counter() - t0 - reset_time
+        # steps whose camera did not move (a blocked MOVE_FORWARD) reuse the last frame: count renders
+        self.rendered_fraction = (getattr(base, "render_count", 0) - renders0) / max(1, n)
+        return seconds
 
     def close(self) -> None:
         self.env.close()
@@ -289,7 +295,8 @@ def measure_size(task: str, split: str, index: int, size: int, steps: int, warmu
     if env is not None:
         out["env"] = {**_rates(steps, times["env"]), "make_s_in_process": env.make_s,
                       "reset_s_in_process": env.reset_s, "warmup_s": t_warm["env"], "rgb_shape": list(env.rgb_shape),
-                      "episode_resets": env.resets, "mean_pixel": float(env.last.mean())}
+                      "episode_resets": env.resets, "mean_pixel": float(env.last.mean()),
+                      "rendered_fraction": env.rendered_fraction}
         env.close()
     if mw is not None:
         out["miniworld"] = {**_rates(steps, times["miniworld"]), "setup_s": mw.setup_s, "warmup_s": t_warm["miniworld"],
@@ -298,6 +305,7 @@ def measure_size(task: str, split: str, index: int, size: int, steps: int, warmu
         mw.close()
     if raw is not None and env is not None:
         out["ratio_env_over_raw"] = out["env"]["fps"] / out["raw"]["fps"]
+        out["ratio_env_rendered_over_raw"] = out["env"]["fps"] * env.rendered_fraction / out["raw"]["fps"]
         out["env_overhead_ms"] = out["env"]["ms_per_frame"] - out["raw"]["ms_per_frame"]
     if mw is not None and env is not None:
         out["ratio_env_over_miniworld"] = out["env"]["fps"] / out["miniworld"]["fps"]
@@ -437,13 +445,14 @@ def format_report(data: dict) -> str:
               f"{c['steps']} timed steps x {c['repeats']} run(s) after {c['warmup']} warm-up steps", ""]
     res = data["results"]
     if any("raw" in r or "env" in r or "miniworld" in r for r in res):
-        lines += ["| size | raw SAPIEN frames/s | env steps/s | env/raw | MiniWorld steps/s | env/MiniWorld | "
-                  "raw ms/frame | env ms/step | env overhead ms/step |",
-                  "|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+        lines += ["| size | raw SAPIEN frames/s | env steps/s | env/raw | env renders/step | env rendered/raw | "
+                  "MiniWorld steps/s | env/MiniWorld | raw ms/frame | env ms/step | env overhead ms/step |",
+                  "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
         for r in res:
             raw, env, mw = r.get("raw"), r.get("env"), r.get("miniworld")
             lines.append(f"| {r['size']} | {_f(raw and raw['fps'])} | {_f(env and env['fps'])} | "
-                         f"{_f(r.get('ratio_env_over_raw'), 2)} | {_f(mw and mw['fps'])} | "
+                         f"{_f(r.get('ratio_env_over_raw'), 2)} | {_f(env and env.get('rendered_fraction'), 2)} | "
+                         f"{_f(r.get('ratio_env_rendered_over_raw'), 2)} | {_f(mw and mw['fps'])} | "
                          f"{_f(r.get('ratio_env_over_miniworld'), 2)} | {_f(raw and raw['ms_per_frame'], 2)} | "
                          f"{_f(env and env['ms_per_frame'], 2)} | {_f(r.get('env_overhead_ms'), 2)} |")
         lines.append("")

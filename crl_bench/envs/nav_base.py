@@ -436,7 +436,8 @@ class NavEnv(BaseEnv):
 
     # ------------------------------------------------------------------ obs / info / reward
     def render_rgb(self) -> torch.Tensor:
-        """Render the agent camera of every env: (N, H, W, 3) uint8 (time added to ``render_seconds``).
+        """Render the agent camera of every env: (N, H, W, 3) uint8 (time added to ``render_seconds``,
+        renders counted in ``render_count``).
 
         The scenes are static, so when no camera moved since the last render (STOP, a forward
         step blocked by a wall) the last frame is returned again instead of rendering it anew.
@@ -448,6 +449,7 @@ class NavEnv(BaseEnv):
         t = time.perf_counter()
         rgb = self._get_obs_sensor_data()["rgb"]["rgb"]
         self.render_seconds = getattr(self, "render_seconds", 0.0) + time.perf_counter() - t
+        self.render_count = getattr(self, "render_count", 0) + 1
         self._render_cache = (pose.clone(), rgb.clone()) if pose is not None else None
         return rgb
 
