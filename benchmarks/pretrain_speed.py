@@ -22,15 +22,16 @@ from __future__ import annotations
 
 import argparse
 import csv
-import datetime as _dt
 import json
-import os
 import resource
 import statistics
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import publish, stamp  # noqa: E402
 
 SCRIPT = Path(__file__).resolve()
 TIMES = ("env_s", "render_s", "simulate_s", "reward_s", "learn_s")
@@ -101,14 +102,8 @@ def main(argv: list[str] | None = None) -> dict:
             if proc.returncode != 0 or not lines:
                 raise RuntimeError(f"{' '.join(cmd)} failed:\n{proc.stderr[-3000:]}")
             results.append(json.loads(lines[-1][len("RESULT "):]))
-    data = {"date": _dt.datetime.now().astimezone().isoformat(timespec="seconds"), "profile": args.profile,
-            "overrides": overrides,
-            "loadavg": [round(x, 2) for x in os.getloadavg()], "results": results}
-    print(format_report(data))
-    if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(data, indent=2) + "\n")
-    return data
+    data = {**stamp(), "profile": args.profile, "overrides": overrides, "results": results}
+    return publish(data, format_report(data), args.json)
 
 
 if __name__ == "__main__":

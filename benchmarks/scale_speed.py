@@ -17,12 +17,15 @@ Examples::
 from __future__ import annotations
 
 import argparse
-import datetime as _dt
 import json
 import os
 import platform
+import sys
 import time
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import publish, stamp  # noqa: E402
 
 
 def device_name(backend: str) -> str:
@@ -103,14 +106,9 @@ def main(argv: list[str] | None = None) -> dict:
     for n in args.num_envs:
         results.append(measure(args.task, args.backend, n, args.size, args.steps, args.warmup))
         print(json.dumps(results[-1]), flush=True)
-    data = {"date": _dt.datetime.now().astimezone().isoformat(timespec="seconds"), "task": args.task,
-            "backend": args.backend, "size": args.size, "device": device_name(args.backend),
-            "loadavg": [round(x, 2) for x in os.getloadavg()], "results": results}
-    print(format_report(data))
-    if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(data, indent=2) + "\n")
-    return data
+    data = {**stamp(), "task": args.task, "backend": args.backend, "size": args.size,
+            "device": device_name(args.backend), "results": results}
+    return publish(data, format_report(data), args.json)
 
 
 if __name__ == "__main__":

@@ -227,3 +227,15 @@ def test_objectgoal_out_of_range_raises():
     obs["objectgoal"] = torch.tensor([[0], [17]])
     with pytest.raises(ValueError, match="objectgoal"):
         pol.act(obs, pol.initial_state(2), torch.zeros(2, dtype=torch.long), torch.ones(2, dtype=torch.bool))
+
+
+def test_stop_logit_init_sets_the_untrained_stop_probability():
+    obs = _obs(None, 8)
+    for bias, lo, hi in ((0.0, 0.15, 0.19), (-3.0, 0.005, 0.015)):  # 1/6 = 0.167; e^-3 / (5 + e^-3) = 0.0099
+        torch.manual_seed(0)
+        policy = ActorCritic(make_encoder("small_cnn", SIZE), None, hidden_size=HIDDEN, visual_size=24,
+                             stop_logit_init=bias)
+        dist, _, _ = policy(obs, policy.initial_state(8), torch.full((8,), policy.none_action),
+                                         torch.ones(8, dtype=torch.bool))
+        p_stop = dist.probs[:, 0]
+        assert ((p_stop > lo) & (p_stop < hi)).all(), (bias, p_stop)
