@@ -37,6 +37,10 @@ class Method:
     """False: the trainer explores with uniformly random actions and never updates a policy."""
     kind: ClassVar[str] = "explore"
     """explore (pretrains by exploring), weights (loads given weights), downstream (a task agent)."""
+    reward_per_frame: ClassVar[bool] = False
+    """True: :meth:`intrinsic_reward` depends only on each frame and on weights that stay fixed
+    during a rollout, so the trainer computes it once for the whole rollout (large batches)
+    instead of step by step. False (e.g. counts, which count visits as they happen): per step."""
 
     def __init__(self, cfg: PretrainConfig, device: torch.device):
         self.cfg = cfg

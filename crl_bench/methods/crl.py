@@ -20,6 +20,8 @@ class CRL(Method):
         super().__init__(cfg, device)
         self.simclr = SimCLRLearner(cfg, device, self.generator)
 
+    reward_per_frame = True  # the representation only changes after the rollout
+
     def intrinsic_reward(self, frames, dones):
         self.simclr.eval()
         return self.simclr.view_dissimilarity(to_float_chw(frames.to(self.device)))

@@ -112,6 +112,12 @@ class RolloutStorage:
         return {k: v[: self.num_steps] for k, v in self._obs.items()}
 
     @property
+    def arrived_obs(self) -> dict[str, torch.Tensor]:
+        """Observations returned by steps ``0..T-1`` (rows 1..T: after an auto-reset, the new
+        episode's first observation): dict of ``(T, N, *shape)`` views."""
+        return {k: v[1: self.num_steps + 1] for k, v in self._obs.items()}
+
+    @property
     def prev_actions(self) -> torch.Tensor:
         """``(T, N)`` previous action fed to step t (meaningless where ``episode_starts``)."""
         return self._prev_actions[: self.num_steps]

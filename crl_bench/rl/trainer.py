@@ -138,7 +138,10 @@ class PPOTrainer:
         rewards = []
         t_env = t_reward = 0.0
         render0 = self._render_seconds()
-        for _ in range(self.cfg.rollout_steps):
+        intrinsic = self.intrinsic and self.method is not None and self.policy is not None
+        per_rollout = intrinsic and self.method.reward_per_frame
+        finals: list[tuple[int, torch.Tensor, torch.Tensor]] = []  # (step, done mask, final frames)
+        for step in range(self.cfg.rollout_steps):
             obs, state, prev_actions, starts = storage.step_inputs()
             if self.policy is not None:
                 actions, log_probs, values, new_state = self.policy.act(obs, state, prev_actions, starts)
@@ -151,7 +154,11 @@ class PPOTrainer:
             t_env += time.perf_counter() - t
             done = info["done_mask"]
             t = time.perf_counter()
-            if self.intrinsic and self.method is not None and self.policy is not None:
+            if per_rollout:  # computed after the rollout (see _rollout_rewards)
+                reward = torch.zeros(self.num_envs)
+                if bool(done.any()):
+                    finals.append((step, done.clone(), info["final_obs"]["rgb"][done].clone()))
+            elif intrinsic:
                 arrived = torch.where(done[:, None, None, None], info["final_obs"]["rgb"], next_obs["rgb"])
                 raw = self.method.intrinsic_reward(arrived, done).float().cpu()
                 reward = self.reward_norm(raw, done) if self.cfg.reward_norm else raw
@@ -170,10 +177,32 @@ class PPOTrainer:
             for k, v in info["episode"].items():
                 if bool(done.any()):
                     finished.setdefault(k, []).extend(v[done].float().tolist())
+        if per_rollout:
+            t = time.perf_counter()
+            rewards = self._rollout_rewards(storage, finals)
+            t_reward += time.perf_counter() - t
         means = {k: sum(v) / len(v) for k, v in finished.items() if v}
         render = self._render_seconds() - render0
         return means, sum(rewards) / len(rewards), {"env_s": t_env, "render_s": render,
                                                     "simulate_s": max(0.0, t_env - render), "reward_s": t_reward}
+
+    @torch.no_grad()
+    def _rollout_rewards(self, storage: RolloutStorage, finals: list) -> list[float]:
+        """The intrinsic rewards of a whole rollout in chunks of frames, normalised step by step
+        (the same order as per-step rewards); writes ``storage.rewards``; per-step raw means."""
+        frames = storage.arrived_obs["rgb"].clone()  # the frame each step arrived at ...
+        for step, done, final in finals:  # ... which, where an episode ended, is its final frame
+            frames[step][done.to(frames.device)] = final.to(frames.device)
+        steps, n = frames.shape[:2]
+        flat, dones = frames.reshape(steps * n, *frames.shape[2:]), storage.dones.reshape(-1)
+        chunk = max(n, 4 * self.cfg.rep_batch_size)
+        raw = torch.cat([self.method.intrinsic_reward(flat[i: i + chunk], dones[i: i + chunk]).float().cpu()
+                         for i in range(0, len(flat), chunk)]).reshape(steps, n)
+        for step in range(steps):
+            d = storage.dones[step].cpu()
+            r = self.reward_norm(raw[step], d) if self.cfg.reward_norm else raw[step]
+            storage.rewards[step] = r.to(storage.rewards.device)
+        return raw.mean(dim=1).tolist()
 
     def _render_seconds(self) -> float:
         fn = getattr(self.envs, "render_seconds", None)

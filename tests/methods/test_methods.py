@@ -115,13 +115,13 @@ def test_killed_run_resumes_to_the_same_frame_count(tmp_path):
 
 def test_nan_loss_stops_with_a_clear_error_and_keeps_the_checkpoint(tmp_path, monkeypatch):
     cfg = get_profile("smoke", method="crl", checkpoint_every=1)
-    calls = {"n": 0}
+    seen = {"frames": 0}
     original = METHODS["crl"].intrinsic_reward
 
-    def poisoned(self, frames, dones):
-        calls["n"] += 1
+    def poisoned(self, frames, dones):  # NaN rewards from the third rollout on
+        seen["frames"] += len(frames)
         r = original(self, frames, dones)
-        return r * float("nan") if calls["n"] > 2 * cfg.rollout_steps else r
+        return r * float("nan") if seen["frames"] > 2 * cfg.rollout_steps * cfg.num_envs else r
 
     monkeypatch.setattr(METHODS["crl"], "intrinsic_reward", poisoned)
     with pytest.raises(NonFiniteError, match="last good checkpoint"):
