@@ -83,7 +83,8 @@ def episodes(task: Literal["pointnav", "objectnav", "imagenav", "explore", "all"
 
 
 def evaluate(task: str = "objectnav", agent: Literal["oracle", "random"] = "oracle", split: str = "val",
-             episodes: int | None = None, seed: int = 0, out: Path | None = None) -> int:
+             episodes: int | None = None, seed: int = 0, out: Path | None = None,
+             profile: Literal["smoke", "small", "paper"] | None = None) -> int:
     """Evaluate the oracle or a random agent on a task's fixed episodes; print the mean metrics.
 
     Args:
@@ -93,17 +94,30 @@ def evaluate(task: str = "objectnav", agent: Literal["oracle", "random"] = "orac
         episodes: evaluate only the first N episodes.
         seed: seed of the run (the random agent's actions).
         out: directory for ``episodes.jsonl`` and ``summary.json``.
+        profile: evaluate on exactly the episodes (split, selection, step limit, image size) that
+            this downstream profile's cells are evaluated on (overrides split and episodes).
     """
     from crl_bench.harness.evaluate import OracleAgent, RandomAgent, make_eval_env, summarize, write_records
 
     if agent == "oracle" and task == "explore":
         raise ValueError("the explore task has no goal, so no oracle; use --agent random")
-    env = make_eval_env(task, split)
+    env_kwargs, indices = {}, None
+    if profile is not None:
+        from crl_bench.harness.downstream import eval_episode_indices
+        from crl_bench.profiles import get_downstream_profile
+
+        cfg = get_downstream_profile(profile, task)
+        split, indices = cfg.eval_split, eval_episode_indices(cfg)
+        env_kwargs = {"image_size": cfg.image_size, "max_episode_steps": cfg.max_episode_steps}
+    env = make_eval_env(task, split, **env_kwargs)
     ag = OracleAgent(env) if agent == "oracle" else RandomAgent(seed=seed)
-    n = len(env.unwrapped._fixed) if episodes is None else min(episodes, len(env.unwrapped._fixed))
+    if indices is None:
+        n = len(env.unwrapped._fixed) if episodes is None else min(episodes, len(env.unwrapped._fixed))
+        indices = list(range(n))
+    n = len(indices)
     from crl_bench.harness.evaluate import evaluate as run_eval
 
-    records = run_eval(env, ag, range(n), seed=seed)
+    records = run_eval(env, ag, indices, seed=seed)
     summary = summarize(records)
     print("| task | agent | split | episodes | " + " | ".join(summary) + " |")
     print("|---|---|---|---|" + "---|" * len(summary))
