@@ -194,16 +194,17 @@ DOWNSTREAM_PROFILES: dict[str, DownstreamConfig] = {
         seeds=1, checkpoint_every=2, backend="cpu", device="cpu",
     ),
     "small": DownstreamConfig(
-        num_envs=2, image_size=64, hidden_size=256, rollout_steps=64, ppo_epochs=4, num_minibatches=2,
+        num_envs=2, image_size=64, hidden_size=256, rollout_steps=64, ppo_epochs=2, num_minibatches=2,
         total_frames=50_000, max_episode_steps=150, train_distance=(1.0, 4.0), eval_episodes=50,
         eval_max_distance=4.0, encoder="small_cnn", lr=5e-4, seeds=3, backend="cpu", device="cpu",
         stop_logit_init=-2.0, min_steps_per_house=1500,
     ),
     "paper": DownstreamConfig(),
 }
-"""Downstream scale profiles; ``small`` uses short episodes so learning shows within minutes, and
-starts the policy with P(STOP) ~ 0.03 per step (``stop_logit_init``): with habitat's zero bias
-(P = 1/6) ObjectNav agents learn to stop at the first step within ~2k frames."""
+"""Downstream scale profiles; ``small`` uses short episodes so learning shows within minutes,
+habitat's DD-PPO PointNav epochs (2 epochs of 2 minibatches: a cell stays under 10 minutes on 2
+cores), and starts the policy with P(STOP) ~ 0.03 per step (``stop_logit_init``): with habitat's
+zero bias (P = 1/6) ObjectNav agents learn to stop at the first step within ~2k frames."""
 
 
 def get_downstream_profile(name: str, task: str, **overrides) -> DownstreamConfig:

@@ -49,8 +49,15 @@ _RESERVED_KWARGS = ("num_envs", "sim_backend")
 
 
 # ---------------------------------------------------------------------------- workers (cpu)
-def make_worker_env(env_id: str, env_kwargs: dict) -> gym.Env:
-    """One unbatched numpy env of a worker process (top-level, so it pickles by reference)."""
+def make_worker_env(env_id: str, env_kwargs: dict, lp_threads: int | None = None) -> gym.Env:
+    """One unbatched numpy env of a worker process (top-level, so it pickles by reference).
+
+    ``lp_threads``: lavapipe rasteriser threads of this worker (``LP_NUM_THREADS``, read when the
+    renderer starts; a value already in the environment wins). With as many workers as cores,
+    one thread each is ~20% faster than lavapipe's default of one per core (BENCHMARKS.md).
+    """
+    if lp_threads is not None:
+        os.environ.setdefault("LP_NUM_THREADS", str(int(lp_threads)))
     torch.set_num_threads(1)
     from mani_skill.utils.wrappers.gymnasium import CPUGymWrapper
 
@@ -92,14 +99,15 @@ class _WorkerEnvFn:
     env there would cost seconds and a renderer, so :class:`_AsyncVectorEnv` asks the workers.
     """
 
-    def __init__(self, env_id: str, env_kwargs: dict):
+    def __init__(self, env_id: str, env_kwargs: dict, lp_threads: int | None = None):
         self.env_id, self.env_kwargs, self.parent_pid = env_id, env_kwargs, os.getpid()
+        self.lp_threads = lp_threads
 
     def __call__(self) -> gym.Env:
         if os.getpid() == self.parent_pid:
             return _SpaceStub()
         try:
-            return make_worker_env(self.env_id, self.env_kwargs)
+            return make_worker_env(self.env_id, self.env_kwargs, self.lp_threads)
         except Exception as exc:
             return _FailedEnv(exc)
 
@@ -342,7 +350,8 @@ def make_vector_env(task: str, num_envs: int, seed: int = 0, backend: str = "aut
         raise RuntimeError("backend='gpu' needs CUDA (torch.cuda.is_available() is False); use backend='cpu'")
 
     if backend == "cpu" and num_envs > 1:
-        fns = [_WorkerEnvFn(env_id, dict(env_kwargs)) for _ in range(num_envs)]
+        lp_threads = max(1, (os.cpu_count() or 1) // num_envs)  # the cores shared among the workers
+        fns = [_WorkerEnvFn(env_id, dict(env_kwargs), lp_threads) for _ in range(num_envs)]
         vec = _AsyncVectorEnv(fns, shared_memory=False, context="forkserver",
                               autoreset_mode=AutoresetMode.SAME_STEP)
         if not getattr(vec, "spaces_from_workers", False):  # a gymnasium without the _check_spaces hook
