@@ -43,8 +43,10 @@ def device_name(backend: str) -> str:
     return platform.processor() or "unknown"
 
 
-def measure(task: str, backend: str, num_envs: int, size: int, steps: int, warmup: int, seed: int = 0) -> dict:
-    """Steps/s of one batched env of ``num_envs`` sub-envs."""
+def measure(task: str, backend: str, num_envs: int, size: int, steps: int, warmup: int, seed: int = 0,
+            actions_kind: str = "random") -> dict:
+    """Steps/s of one batched env of ``num_envs`` sub-envs (``actions_kind``: random moves, or
+    ``stop``: STOP every step, i.e. an episode end and reset every step, as a collapsed policy)."""
     import torch
 
     from crl_bench.envs.vector import make_vector_env
@@ -57,6 +59,8 @@ def measure(task: str, backend: str, num_envs: int, size: int, steps: int, warmu
         gen = torch.Generator().manual_seed(seed)
 
         def actions():
+            if actions_kind == "stop":
+                return torch.zeros(num_envs, dtype=torch.long)
             return torch.randint(1, 4, (num_envs,), generator=gen)
 
         for _ in range(warmup):
@@ -82,7 +86,8 @@ def measure(task: str, backend: str, num_envs: int, size: int, steps: int, warmu
 def format_report(data: dict) -> str:
     """Markdown table of the results."""
     lines = [f"Env steps/s vs num_envs: {data['task']}, {data['backend']} backend, {data['size']}x{data['size']} RGB, "
-             f"{data['device']}; {data['date']}", "",
+             f"{data['actions']} actions, LP_NUM_THREADS {data['LP_NUM_THREADS']}; {data['device']}; "
+             f"{data['date']}", "",
              "| num_envs | steps/s | per-env steps/s | build + reset s | GPU memory MiB |",
              "|---:|---:|---:|---:|---:|"]
     for r in data["results"]:
@@ -100,13 +105,17 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--steps", type=int, default=200)
     p.add_argument("--warmup", type=int, default=20)
     p.add_argument("--task", default="explore")
+    p.add_argument("--actions", choices=("random", "stop"), default="random",
+                   help="random MOVE_FORWARD/TURN_LEFT/TURN_RIGHT, or STOP every step (a reset every step)")
     p.add_argument("--json", type=Path, default=None)
     args = p.parse_args(argv)
     results = []
     for n in args.num_envs:
-        results.append(measure(args.task, args.backend, n, args.size, args.steps, args.warmup))
+        results.append(measure(args.task, args.backend, n, args.size, args.steps, args.warmup,
+                               actions_kind=args.actions))
         print(json.dumps(results[-1]), flush=True)
-    data = {**stamp(), "task": args.task, "backend": args.backend, "size": args.size,
+    data = {**stamp(), "task": args.task, "backend": args.backend, "size": args.size, "actions": args.actions,
+            "LP_NUM_THREADS": os.environ.get("LP_NUM_THREADS", "unset (workers: cores // workers)"),
             "device": device_name(args.backend), "results": results}
     return publish(data, format_report(data), args.json)
 
