@@ -106,7 +106,8 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--warmup", type=int, default=20)
     p.add_argument("--task", default="explore")
     p.add_argument("--actions", choices=("random", "stop"), default="random",
-                   help="random MOVE_FORWARD/TURN_LEFT/TURN_RIGHT, or STOP every step (a reset every step)")
+                   help="random MOVE_FORWARD/TURN_LEFT/TURN_RIGHT, or STOP every step (a reset every step; with "
+                        "the tasks' default of a new house per episode, this times house loading)")
     p.add_argument("--json", type=Path, default=None)
     args = p.parse_args(argv)
     results = []
