@@ -45,6 +45,17 @@ def point_goal_cells(grid, goal: dict) -> np.ndarray:
     return grid.to_cell(np.asarray(goal["position"]))[None, :]
 
 
+def _put_bounded(cache: dict, key: tuple, value, limit: int = 32):
+    """Store ``value`` under ``key`` in a house cache; first, if more than ``limit`` entries of
+    the same kind (``key[0]``) are held, drop them all (point goals rarely repeat). Returns ``value``."""
+    same = [k for k in cache if k[0] == key[0]]
+    if len(same) > limit:
+        for k in same:
+            del cache[k]
+    cache[key] = value
+    return value
+
+
 @dataclass(frozen=True)
 class AgentConfig:
     """The embodiment shared by every task (habitat's ObjectNav MP3D settings where they exist)."""
@@ -309,12 +320,7 @@ class NavEnv(BaseEnv):
         dists = field[nav_cells[:, 0], nav_cells[:, 1]]
         lo, hi = self.distance_range
         ok = np.isfinite(dists) & (dists >= lo) & (dists <= hi)
-        out = (nav_cells[ok], dists[ok])
-        if len([k for k in house.cache if k[0] == "start_candidates"]) > 32:  # point goals rarely repeat
-            for k in [k for k in house.cache if k[0] == "start_candidates"]:
-                del house.cache[k]
-        house.cache[key] = out
-        return out
+        return _put_bounded(house.cache, key, (nav_cells[ok], dists[ok]))
 
     def _initialize_episode(self, env_idx: torch.Tensor, options: dict):
         idx = [int(i) for i in env_idx.tolist()]
@@ -345,12 +351,8 @@ class NavEnv(BaseEnv):
         """Geodesic distance to a goal from every cell, cached per house and goal (ObjectNav's goals
         are categories, so episodes in a house share a few fields; Dijkstra costs ~40 ms)."""
         key = ("distance_field", self.AGENT_RADIUS, repr(sorted(goal.items())))
-        if key not in house.cache:
-            fields = [k for k in house.cache if k[0] == "distance_field"]
-            if len(fields) > 32:  # bound the memory (~0.2 MB a field): point goals rarely repeat
-                for k in fields:
-                    del house.cache[k]
-            house.cache[key] = grid.distance_field(self.goal_cells(house, grid, goal))
+        if key not in house.cache:  # ~0.2 MB a field
+            _put_bounded(house.cache, key, grid.distance_field(self.goal_cells(house, grid, goal)))
         return house.cache[key]
 
     def _init_goals(self, env_idx: torch.Tensor, episodes: list[Episode]) -> None:
