@@ -179,6 +179,8 @@ class DownstreamConfig(PPOConfig):
     """Seeds (independently trained agents) per (method, task) cell."""
     stop_logit_init: float = 0.0
     """Initial bias of the policy's STOP logit (0: habitat's zero init; see ``ActorCritic``)."""
+    slack_reward: float | None = None
+    """Per-step reward of training episodes (None: the task's ``SLACK_REWARD``)."""
 
 
 TASK_OVERRIDES: dict[str, dict] = {
@@ -204,7 +206,10 @@ DOWNSTREAM_PROFILES: dict[str, DownstreamConfig] = {
 """Downstream scale profiles; ``small`` uses short episodes so learning shows within minutes,
 habitat's DD-PPO PointNav epochs (2 epochs of 2 minibatches: a cell stays under 10 minutes on 2
 cores), and starts the policy with P(STOP) ~ 0.03 per step (``stop_logit_init``): with habitat's
-zero bias (P = 1/6) ObjectNav agents learn to stop at the first step within ~2k frames."""
+zero bias (P = 1/6) ObjectNav agents learn to stop at the first step within ~2k frames. ObjectNav
+and ImageNav train with habitat's slack of those tasks (-1e-3 per step, the tasks' ``SLACK_REWARD``):
+with PointNav's -0.01 every ObjectNav and ImageNav agent of this profile learnt to stop at once
+(``baselines/downstream_small/README.md``)."""
 
 
 def get_downstream_profile(name: str, task: str, **overrides) -> DownstreamConfig:

@@ -10,6 +10,8 @@
 - Success: STOP called with geodesic distance to the goal position < 1.0 m (the CRL authors').
 - Metrics: ``success``, ``spl``, ``softspl``, ``distance_to_goal``.
 - Observations: ``rgb`` and ``imagegoal``, both (N, H, W, 3) uint8.
+- Reward (dense): decrease in geodesic distance to the goal, +2.5 on success, -0.001 per step
+  (the slack of habitat-baselines' ImageNav configs (``imagenav_distance``); PointNav keeps -0.01).
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ class ImageNavEnv(NavEnv):
 
     TASK_NAME = "imagenav"
     SUCCESS_DISTANCE = 1.0
+    SLACK_REWARD = -1e-3
     EPISODE_DISTANCE_RANGE = (1.5, 15.0)
 
     @classmethod

@@ -12,6 +12,7 @@ Moves that would leave the navigable area do not happen (no sliding, as habitat'
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
@@ -94,6 +95,7 @@ class NavEnv(BaseEnv):
         min_steps_per_house: also wait until the env has stepped this many times in its house
             before loading another, so the loading cost stays amortised when a policy learns to
             end episodes after a step or two (default 0: count episodes only).
+        slack_reward: per-step reward of the dense shaping (default: the task's ``SLACK_REWARD``).
         torch_threads: on the CPU renderer, set torch's intra-op threads of this process to this
             (default 1: more torch threads slow lavapipe by up to 3.5x, see BENCHMARKS.md); None
             leaves them alone. Ignored on GPU.
@@ -112,11 +114,15 @@ class NavEnv(BaseEnv):
     EPISODE_DISTANCE_RANGE = (1.0, 15.0)
     HAS_GOAL = True
     DEFAULT_EPISODES = "fixed"
+    SUCCESS_REWARD = 2.5
+    """Habitat's ``success_reward``: paid on the step that ends the episode in success."""
+    SLACK_REWARD = -0.01
+    """Habitat's ``slack_reward``: paid every step (habitat's PointNav configs; ObjectNav overrides)."""
 
     def __init__(self, *args, split: str | None = None, image_size: int = 128, episodes: str | None = None,
                  house_indices: list[int] | None = None, agent_config: AgentConfig = AgentConfig(),
                  distance_range: tuple[float, float] | None = None, episodes_per_house: int = 1,
-                 min_steps_per_house: int = 0,
+                 min_steps_per_house: int = 0, slack_reward: float | None = None,
                  torch_threads: int | None = 1,
                  robot_uids="none", **kwargs):
         split = self.DEFAULT_SPLIT if split is None else split
@@ -160,6 +166,9 @@ class NavEnv(BaseEnv):
         if not isinstance(min_steps_per_house, int) or min_steps_per_house < 0:
             raise ValueError(f"min_steps_per_house must be an int >= 0, got {min_steps_per_house!r}")
         self.episodes_per_house = episodes_per_house
+        self.slack_reward = self.SLACK_REWARD if slack_reward is None else float(slack_reward)
+        if not math.isfinite(self.slack_reward):
+            raise ValueError(f"slack_reward must be a finite number, got {slack_reward!r}")
         self.min_steps_per_house = min_steps_per_house
         self._resets_in_house = 0
         self._steps_in_house = 0
@@ -498,11 +507,12 @@ class NavEnv(BaseEnv):
         return info
 
     def compute_dense_reward(self, obs, action, info: dict):
-        """Habitat's shaping: decrease in geodesic distance, +2.5 on success, -0.01 per step."""
+        """Habitat's shaping (``NavRLEnv.get_reward``): the decrease in geodesic distance, plus
+        ``SUCCESS_REWARD`` on success, plus ``slack_reward`` every step."""
         if not self.HAS_GOAL:
             return torch.zeros(self.num_envs, device=self.device)
         d = info["distance_to_goal"]
-        reward = (self.prev_distance - d) + 2.5 * info["success"].float() - 0.01
+        reward = (self.prev_distance - d) + self.SUCCESS_REWARD * info["success"].float() + self.slack_reward
         self.prev_distance = d.clone()
         return reward
 

@@ -12,6 +12,8 @@
   nearest view point of any instance).
 - Observations: ``rgb`` (N, H, W, 3) uint8; ``objectgoal`` (N, 1) int64, an index into
   :data:`crl_bench.scenes.furniture.CATEGORIES`.
+- Reward (dense): decrease in geodesic distance to the goal, +2.5 on success, -0.001 per step
+  (the slack of habitat-baselines' ObjectNav DD-PPO configs (e.g. ``ddppo_objectnav.yaml``); PointNav keeps -0.01).
 """
 
 from __future__ import annotations
@@ -62,6 +64,7 @@ class ObjectNavEnv(NavEnv):
 
     TASK_NAME = "objectnav"
     SUCCESS_DISTANCE = 0.1
+    SLACK_REWARD = -1e-3
     EPISODE_DISTANCE_RANGE = (1.0, 15.0)
 
     @classmethod

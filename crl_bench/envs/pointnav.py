@@ -10,6 +10,8 @@
 - Metrics: ``success``, ``spl``, ``softspl``, ``distance_to_goal`` (habitat definitions).
 - Observations: ``rgb`` (N, H, W, 3) uint8; ``pointgoal_with_gps_compass`` (N, 2) float32:
   Euclidean distance (m) and angle (rad, counter-clockwise = to the left) of the goal.
+- Reward (dense): decrease in geodesic distance to the goal, +2.5 on success, -0.01 per step
+  (habitat's PointNav shaping).
 """
 
 from __future__ import annotations

@@ -13,7 +13,7 @@ from conftest import shared_env
 
 from crl_bench.envs.nav_base import MOVE_FORWARD, STOP, TURN_LEFT
 from crl_bench.harness.evaluate import OracleAgent, RandomAgent, evaluate, summarize
-from crl_bench.registry import GOAL_TASKS, TASKS, task_id
+from crl_bench.registry import GOAL_TASKS, TASKS, task_class, task_id
 
 ALL = list(TASKS)
 
@@ -225,3 +225,35 @@ def test_unmoved_camera_reuses_the_last_frame_exactly():
         assert not torch.equal(obs4["rgb"], obs3["rgb"])
     finally:
         env.close()
+
+
+@pytest.mark.parametrize("task", GOAL_TASKS)
+def test_dense_reward_is_habitat_shaping(task):
+    """reward = decrease in geodesic distance + the task's slack (+ success reward on success)."""
+    env = env_for(task)
+    base = env.unwrapped
+    env.reset(options={"episode_index": 2})
+    prev = float(base.start_distance[0])
+    for a in [MOVE_FORWARD, TURN_LEFT, MOVE_FORWARD, MOVE_FORWARD]:
+        _, r, _, _, info = env.step(a)
+        d = float(info["distance_to_goal"][0])
+        assert float(r[0]) == pytest.approx(prev - d + base.SLACK_REWARD, abs=1e-5)
+        prev = d
+    _, r, _, _, info = env.step(STOP)
+    bonus = base.SUCCESS_REWARD * float(info["success"][0])
+    assert float(r[0]) == pytest.approx(prev - float(info["distance_to_goal"][0]) + base.SLACK_REWARD + bonus,
+                                        abs=1e-5)
+
+
+def test_slack_reward_per_task_and_override():
+    assert task_class("pointnav").SLACK_REWARD == -0.01  # habitat's PointNav
+    assert task_class("objectnav").SLACK_REWARD == task_class("imagenav").SLACK_REWARD == -1e-3
+    env = gym.make("CRL-PointNav-v0", split="val", image_size=32, slack_reward=-0.5)
+    try:
+        env.reset(options={"episode_index": 0})
+        _, r, _, _, info = env.step(TURN_LEFT)  # turning does not change the distance
+        assert float(r[0]) == pytest.approx(-0.5, abs=1e-5)
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="slack_reward must be a finite number"):
+        gym.make("CRL-PointNav-v0", split="val", slack_reward=float("nan"))
