@@ -40,6 +40,9 @@ class PPOConfig:
     """Value loss coefficient."""
     max_grad_norm: float = 0.5
     """Gradient norm clip."""
+    normalize_advantages: bool = True
+    """Standardise the advantages of each minibatch (cleanrl; habitat-baselines' configs set
+    ``use_normalized_advantage: False``)."""
     checkpoint_every: int = 10
     """Updates between atomic checkpoints."""
     device: str = "auto"

@@ -236,7 +236,7 @@ class PPOTrainer:
                     mb["obs"], mb["state0"], mb["prev_actions"], mb["episode_starts"], mb["actions"])
                 losses = ppo_losses(log_probs, mb["log_probs"], mb["advantages"], values, mb["values"],
                                     mb["returns"], entropy, clip_coef=cfg.clip_coef, value_clip=True,
-                                    normalize_advantages=True)
+                                    normalize_advantages=cfg.normalize_advantages)
                 loss = (losses["policy_loss"] + cfg.value_coef * losses["value_loss"]
                         - cfg.entropy_coef * losses["entropy"])
                 if not torch.isfinite(loss):
