@@ -117,7 +117,8 @@ class NavEnv(BaseEnv):
     SUCCESS_REWARD = 2.5
     """Habitat's ``success_reward``: paid on the step that ends the episode in success."""
     SLACK_REWARD = -0.01
-    """Habitat's ``slack_reward``: paid every step (habitat's PointNav configs; ObjectNav overrides)."""
+    """Habitat's ``slack_reward``: paid every step (habitat's PointNav configs; ObjectNav and ImageNav
+    override it)."""
 
     def __init__(self, *args, split: str | None = None, image_size: int = 128, episodes: str | None = None,
                  house_indices: list[int] | None = None, agent_config: AgentConfig = AgentConfig(),
@@ -166,10 +167,10 @@ class NavEnv(BaseEnv):
         if not isinstance(min_steps_per_house, int) or min_steps_per_house < 0:
             raise ValueError(f"min_steps_per_house must be an int >= 0, got {min_steps_per_house!r}")
         self.episodes_per_house = episodes_per_house
+        self.min_steps_per_house = min_steps_per_house
         self.slack_reward = self.SLACK_REWARD if slack_reward is None else float(slack_reward)
         if not math.isfinite(self.slack_reward):
             raise ValueError(f"slack_reward must be a finite number, got {slack_reward!r}")
-        self.min_steps_per_house = min_steps_per_house
         self._resets_in_house = 0
         self._steps_in_house = 0
         self._pending_houses: list[int] | None = None

@@ -101,11 +101,8 @@ def run_cell(cfg: DownstreamConfig, encoder_dir: Path | None, cell_dir: Path, pr
     policy_path = cell_dir / "policy.safetensors"
     if not policy_path.exists():
         env_kwargs = {"episodes": "random", "image_size": cfg.image_size, "max_episode_steps": cfg.max_episode_steps,
-                      "episodes_per_house": cfg.episodes_per_house, "min_steps_per_house": cfg.min_steps_per_house}
-        if cfg.slack_reward is not None:
-            env_kwargs["slack_reward"] = cfg.slack_reward
-        if cfg.train_distance is not None:
-            env_kwargs["distance_range"] = tuple(cfg.train_distance)
+                      "episodes_per_house": cfg.episodes_per_house, "min_steps_per_house": cfg.min_steps_per_house,
+                      "slack_reward": cfg.slack_reward, "distance_range": cfg.train_distance}  # None: the task's
         envs = make_vector_env(cfg.task, cfg.num_envs, seed=distributed.worker_seed(cfg.seed), backend=cfg.backend,
                                split="train", **env_kwargs)
         try:
