@@ -35,7 +35,7 @@ import torch
 import torch.nn as nn
 from torch.distributions import Categorical
 
-__all__ = ["ActorCritic", "GOAL_KEYS", "FEATURES_KEY", "IMAGEGOAL_FEATURES_KEY", "State"]
+__all__ = ["ActorCritic", "run_rnn_over_episodes", "GOAL_KEYS", "FEATURES_KEY", "IMAGEGOAL_FEATURES_KEY", "State"]
 
 #: The goal sensors the policy understands (``None`` = no goal, e.g. exploration).
 GOAL_KEYS = ("pointgoal_with_gps_compass", "objectgoal", "imagegoal")
@@ -290,7 +290,8 @@ class ActorCritic(nn.Module):
         The encoder and embeddings run once over all ``T * B`` frames; the LSTM then runs from
         ``state0`` (each ``(1, B, hidden)``) over time, zeroing the state of env ``b`` before step
         ``t`` wherever ``episode_starts_seq[t, b]``, exactly as stepping :meth:`forward` would
-        (stretches with no start in any env run as one cuDNN call).
+        (every episode fragment is one sequence of a single packed LSTM call:
+        :func:`run_rnn_over_episodes`).
 
         Args:
             obs_seq: dict of ``(T, B, ...)`` tensors.
@@ -311,16 +312,7 @@ class ActorCritic(nn.Module):
             dim=-1,
         ).view(num_steps, batch, -1)
 
-        # Split time at every step where some env starts an episode; run each stretch at once.
-        inner = (starts[1:].any(dim=1).nonzero().flatten() + 1).tolist()  # one device sync
-        cuts = [0, *inner, num_steps]
-        h, c = state0
-        outs = []
-        for a, b in zip(cuts[:-1], cuts[1:]):
-            keep = (~starts[a]).float().view(1, -1, 1)
-            out, (h, c) = self.rnn(x[a:b], (h * keep, c * keep))
-            outs.append(out)
-        out = torch.cat(outs, dim=0).reshape(num_steps * batch, -1)
+        out = run_rnn_over_episodes(self.rnn, x, state0, starts).reshape(num_steps * batch, -1)
 
         dist = Categorical(logits=self.actor(out))
         actions = actions_seq.reshape(-1).to(out.device).long()
@@ -328,3 +320,42 @@ class ActorCritic(nn.Module):
         entropy = dist.entropy().view(num_steps, batch)
         values = self.critic(out).view(num_steps, batch)
         return log_probs, entropy, values
+
+
+def run_rnn_over_episodes(rnn: nn.LSTM, x: torch.Tensor, state0: State, starts: torch.Tensor) -> torch.Tensor:
+    """Outputs ``(T, B, hidden)`` of ``rnn`` over ``x`` ``(T, B, D)`` from ``state0``, with the state of
+    env ``b`` zeroed before step ``t`` wherever ``starts[t, b]`` (``(T, B)`` bool).
+
+    Each env's steps are cut into episode fragments at its starts; all fragments run as the
+    sequences of one ``PackedSequence`` call (habitat-lab's packing in ``rnn_state_encoder``):
+    each env's first fragment from its ``state0`` (zeroed if ``starts[0, b]``), later ones from
+    zeros. Cost grows with the longest fragment, not with the number of starts, so a policy
+    that ends an episode every step (STOP at once) trains as fast as one that walks.
+    """
+    num_steps, batch = starts.shape
+    h0, c0 = state0
+    if num_steps == 1 or not bool(starts[1:].any()):  # one fragment per env: a plain call
+        keep = (~starts[0]).to(x.dtype).view(1, -1, 1)
+        return rnn(x, (h0 * keep, c0 * keep))[0]
+    first = starts.clone()
+    first[0] = True
+    env_of, t_of = first.t().nonzero(as_tuple=True)  # fragments, ordered by env then time
+    nxt = torch.roll(t_of, -1)
+    same_env = torch.roll(env_of, -1) == env_of
+    same_env[-1] = False
+    lengths = torch.where(same_env, nxt, torch.full_like(nxt, num_steps)) - t_of
+    span = torch.arange(int(lengths.max()), device=x.device).view(-1, 1)  # (L, 1)
+    valid = span < lengths.view(1, -1)  # (L, F)
+    times = (t_of.view(1, -1) + span).clamp(max=num_steps - 1)  # (L, F)
+    envs = env_of.view(1, -1).expand_as(times)
+    padded = x[times, envs]  # (L, F, D)
+    from_state0 = (t_of == 0) & ~starts[0, env_of]
+    keep = from_state0.to(x.dtype).view(1, -1, 1)
+    h = h0[:, env_of] * keep
+    c = c0[:, env_of] * keep
+    packed = nn.utils.rnn.pack_padded_sequence(padded, lengths.cpu(), enforce_sorted=False)
+    out, _ = rnn(packed, (h, c))
+    out, _ = nn.utils.rnn.pad_packed_sequence(out, total_length=padded.shape[0])  # (L, F, H)
+    result = out.new_zeros(num_steps, batch, out.shape[-1])
+    result[times[valid], envs[valid]] = out[valid]
+    return result

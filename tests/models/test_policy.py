@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from crl_bench.models.encoders import make_encoder
-from crl_bench.models.policy import FEATURES_KEY, GOAL_KEYS, ActorCritic
+from crl_bench.models.policy import FEATURES_KEY, GOAL_KEYS, ActorCritic, run_rnn_over_episodes
 
 SIZE = 36
 HIDDEN = 16
@@ -129,6 +129,49 @@ def test_evaluate_actions_matches_stepwise_act(goal):
         lp, ent, v = pol.evaluate_actions(seq, state0, prev, starts, actions)
     torch.testing.assert_close(lp, torch.stack(lps), rtol=0, atol=1e-5)
     torch.testing.assert_close(v, torch.stack(vals), rtol=0, atol=1e-5)
+
+
+def _stepwise_rnn(rnn, x, state0, starts):
+    """Reference: one rnn call per step, state zeroed before each start."""
+    h, c = state0
+    outs = []
+    for t in range(x.shape[0]):
+        keep = (~starts[t]).float().view(1, -1, 1)
+        out, (h, c) = rnn(x[t:t + 1], (h * keep, c * keep))
+        outs.append(out)
+    return torch.cat(outs)
+
+
+@pytest.mark.parametrize("pattern", ["none", "first_only", "every_step", "random", "one_env"])
+def test_packed_rnn_matches_stepwise_outputs_and_gradients(pattern):
+    t, n, d = 9, 1 if pattern == "one_env" else 4, 5
+    g = torch.Generator().manual_seed(7)
+    starts = torch.zeros(t, n, dtype=torch.bool)
+    if pattern == "first_only":
+        starts[0] = True
+    elif pattern == "every_step":
+        starts[:] = True
+    elif pattern in ("random", "one_env"):
+        starts = torch.rand(t, n, generator=g) < 0.4
+        starts[3, 0] = True
+    torch.manual_seed(0)
+    rnn = torch.nn.LSTM(d, 6)
+    x = torch.randn(t, n, d, generator=g, requires_grad=True)
+    state0 = tuple(torch.randn(1, n, 6, generator=g) for _ in range(2))
+    w = torch.randn(t, n, 6, generator=g)  # a loss that weighs every output differently
+
+    grads = []
+    for run in (run_rnn_over_episodes, _stepwise_rnn):
+        rnn.zero_grad()
+        x.grad = None
+        out = run(rnn, x, state0, starts)
+        (out * w).sum().backward()
+        grads.append((out.detach(), x.grad.clone(), [p.grad.clone() for p in rnn.parameters()]))
+    (out_a, gx_a, gp_a), (out_b, gx_b, gp_b) = grads
+    torch.testing.assert_close(out_a, out_b, rtol=0, atol=1e-5)
+    torch.testing.assert_close(gx_a, gx_b, rtol=0, atol=1e-5)
+    for a, b in zip(gp_a, gp_b):
+        torch.testing.assert_close(a, b, rtol=0, atol=1e-5)
 
 
 def test_act_log_probs_match_evaluate():
