@@ -216,6 +216,7 @@ class NavEnv(BaseEnv):
         self.agent_heading = torch.zeros(n, device=dev)
         self.agent_pitch = torch.zeros(n, device=dev)
         self.dist_field = torch.full((n, hmax, wmax), float("inf"), device=dev)
+        self._limited_fields: set[int] = set()  # envs whose dist_field stops at _candidate_limit()
         self.start_distance = torch.ones(n, device=dev)
         self.path_length = torch.zeros(n, device=dev)
         self.called_stop = torch.zeros(n, dtype=torch.bool, device=dev)
@@ -326,7 +327,7 @@ class NavEnv(BaseEnv):
         nav_cells = house.cache[nav_key]
         if not self.HAS_GOAL:
             return nav_cells, np.zeros(len(nav_cells))
-        field = self.goal_distance_field(house, grid, goal)  # one field per goal; starts in range
+        field = self.goal_distance_field(house, grid, goal, limit=self._candidate_limit())
         dists = field[nav_cells[:, 0], nav_cells[:, 1]]
         lo, hi = self.distance_range
         ok = np.isfinite(dists) & (dists >= lo) & (dists <= hi)
@@ -346,10 +347,9 @@ class NavEnv(BaseEnv):
         for i, ep in zip(idx, eps):
             self.current_episodes[i] = ep
             if self.HAS_GOAL:
-                grid = self.grids[i]
-                field = self.goal_distance_field(self.houses[i], grid, ep.goal)
-                self.dist_field[i] = float("inf")
-                self.dist_field[i, : field.shape[0], : field.shape[1]] = torch.as_tensor(field, device=dev)
+                # A random episode's start lies within the candidates' limited field: use it, and
+                # load the full field once the agent walks out of it (``_distance_to_goal``).
+                self._set_goal_field(i, limit=self._candidate_limit() if self._fixed is None else None)
         self._init_goals(t, eps)
         d = self._distance_to_goal()
         self.start_distance[t] = torch.clamp(d[t], min=1e-6)
@@ -357,13 +357,47 @@ class NavEnv(BaseEnv):
         self._mark_visited()
         self._update_camera()
 
-    def goal_distance_field(self, house, grid, goal: dict) -> np.ndarray:
+    def goal_distance_field(self, house, grid, goal: dict, limit: float | None = None) -> np.ndarray:
         """Geodesic distance to a goal from every cell, cached per house and goal (ObjectNav's goals
-        are categories, so episodes in a house share a few fields; Dijkstra costs ~40 ms)."""
-        key = ("distance_field", self.AGENT_RADIUS, repr(sorted(goal.items())))
-        if key not in house.cache:  # ~0.2 MB a field
-            _put_bounded(house.cache, key, grid.distance_field(self.goal_cells(house, grid, goal)))
-        return house.cache[key]
+        are categories, so episodes in a house share a few fields; Dijkstra costs 3-5 ms).
+
+        With ``limit``, cells farther than ``limit`` may be ``inf`` (the search stops there; the
+        finite values are exact); the full field is returned instead when it is cached.
+        """
+        key = self._field_key(goal)
+        if key in house.cache:  # ~0.2 MB a field
+            return house.cache[key]
+        if limit is None:
+            return _put_bounded(house.cache, key, grid.distance_field(self.goal_cells(house, grid, goal)))
+        lkey = ("limited_distance_field", self.AGENT_RADIUS, float(limit), key[2])
+        if lkey not in house.cache:
+            _put_bounded(house.cache, lkey, grid.distance_field(self.goal_cells(house, grid, goal), limit=limit))
+        return house.cache[lkey]
+
+    def _candidate_limit(self) -> float:
+        """Where the search for random starts may stop: just past ``distance_range``'s upper end
+        (the margin keeps every cell whose float32 distance rounds to <= the end)."""
+        return float(self.distance_range[1]) * (1 + 1e-6)
+
+    def _field_key(self, goal: dict) -> tuple:
+        return ("distance_field", self.AGENT_RADIUS, repr(sorted(goal.items())))
+
+    def _set_goal_field(self, i: int, limit: float | None = None) -> None:
+        """Copy the distance field of env ``i``'s current goal into ``dist_field`` (limited to
+        ``limit`` unless the full one is cached) and remember whether it is limited."""
+        house, goal = self.houses[i], self.current_episodes[i].goal
+        field = self.goal_distance_field(house, self.grids[i], goal, limit=limit)
+        self.dist_field[i] = float("inf")
+        self.dist_field[i, : field.shape[0], : field.shape[1]] = torch.as_tensor(field, device=self.device)
+        if field is house.cache.get(self._field_key(goal)):
+            self._limited_fields.discard(i)
+        else:
+            self._limited_fields.add(i)
+
+    def _load_full_fields(self, envs) -> None:
+        """Replace the limited goal fields of ``envs`` by full ones."""
+        for i in envs:
+            self._set_goal_field(i)
 
     def _init_goals(self, env_idx: torch.Tensor, episodes: list[Episode]) -> None:
         """Task hook: set per-env goal tensors for the reset envs."""
@@ -395,8 +429,9 @@ class NavEnv(BaseEnv):
             self.path_length += torch.linalg.norm(new_pos - self.agent_pos, dim=-1)
             self.agent_pos = new_pos
         live = active.float()
-        self.agent_heading = torch.remainder(self.agent_heading + self._turn_table[a] * live + np.pi,
-                                             2 * np.pi) - np.pi
+        turn = self._turn_table[a] * live
+        wrapped = torch.remainder(self.agent_heading + turn + np.pi, 2 * np.pi) - np.pi
+        self.agent_heading = torch.where(turn != 0, wrapped, self.agent_heading)  # no drift when not turning
         lim = np.deg2rad(cfg.max_tilt)
         self.agent_pitch = torch.clamp(self.agent_pitch + self._tilt_table[a] * live, -lim, lim)
         if self.HAS_GOAL:
@@ -425,7 +460,13 @@ class NavEnv(BaseEnv):
         return self._lookup_many(field, xy[:, None, :])[:, 0]
 
     def _distance_to_goal(self) -> torch.Tensor:
-        return self._lookup(self.dist_field, self.agent_pos)
+        d = self._lookup(self.dist_field, self.agent_pos)
+        if self._limited_fields:  # an agent beyond its limited field: load the full field
+            far = [i for i in self._limited_fields if bool(torch.isinf(d[i]))]
+            if far:
+                self._load_full_fields(far)
+                d = self._lookup(self.dist_field, self.agent_pos)
+        return d
 
     def _mark_visited(self) -> None:
         tiles = metrics.tile_index(self.agent_pos).clamp(0, self.visited.shape[1] - 1)
@@ -538,6 +579,7 @@ class NavEnv(BaseEnv):
         heads = self.agent_heading[:, None] + turns[None, :] * np.deg2rad(cfg.turn_angle)
         step = cfg.forward_step * torch.stack([torch.cos(heads), torch.sin(heads)], dim=-1)  # (N, D, 2)
         n = self.num_envs
+        self._load_full_fields(sorted(self._limited_fields))  # the lookahead may leave a limited field
         d = self._distance_to_goal()
         # best[i, j]: lowest distance reachable by a sequence of steps starting along heading j
         best = torch.full((n, n_dirs), float("inf"), device=self.device)

@@ -78,17 +78,22 @@ class Grid:
         return out
 
     def graph(self) -> csr_matrix:
-        """The 16-neighbourhood graph over navigable cells (nodes are flat cell indices)."""
+        """The 16-neighbourhood graph over navigable cells (nodes are flat cell indices), with both
+        directions of every edge stored (so Dijkstra runs on it as a directed graph, without the
+        transpose scipy builds per call for an undirected one)."""
         if self._graph is None:
             self._graph = _build_graph(self.nav, self.resolution)
         return self._graph
 
-    def distance_field(self, sources) -> np.ndarray:
+    def distance_field(self, sources, limit: float | None = None) -> np.ndarray:
         """Geodesic distance (metres) from every cell to the nearest of ``sources`` ((K, 2) cells).
 
-        Non-navigable and unreachable cells are ``inf``.
+        Non-navigable and unreachable cells are ``inf``. With ``limit``, the search stops there:
+        cells farther than ``limit`` are ``inf`` too, and every finite value equals the full
+        field's bit for bit (Dijkstra settles cells in order of distance, so the cells within
+        ``limit`` see the same relaxations), at a fraction of the cost for a small ``limit``.
         """
-        dist, _ = self._dijkstra(sources, predecessors=False)
+        dist, _ = self._dijkstra(sources, predecessors=False, limit=limit)
         return dist
 
     def shortest_path(self, start_cell, sources) -> np.ndarray:
@@ -106,7 +111,7 @@ class Grid:
         path = np.array(path)
         return np.stack([path // w, path % w], axis=1)
 
-    def _dijkstra(self, sources, predecessors: bool):
+    def _dijkstra(self, sources, predecessors: bool, limit: float | None = None):
         sources = np.asarray(sources, dtype=np.int64).reshape(-1, 2)
         if len(sources) == 0:
             raise ValueError("distance_field needs at least one source cell")
@@ -115,8 +120,8 @@ class Grid:
         flat = np.unique(flat[self.nav.reshape(-1)[flat]])
         if len(flat) == 0:
             raise ValueError("none of the source cells is navigable")
-        out = dijkstra(self.graph(), directed=False, indices=flat, min_only=True,
-                       return_predecessors=predecessors)
+        out = dijkstra(self.graph(), directed=True, indices=flat, min_only=True,
+                       return_predecessors=predecessors, limit=np.inf if limit is None else float(limit))
         if predecessors:
             dist, pred, _ = out
             return dist.reshape(h, w).astype(np.float32), pred.reshape(h, w)
@@ -145,6 +150,7 @@ def _build_graph(nav: np.ndarray, resolution: float) -> csr_matrix:
         cols.append(dst)
         weights.append(np.full(len(src), np.hypot(dy, dx) * resolution))
     rows, cols, weights = np.concatenate(rows), np.concatenate(cols), np.concatenate(weights)
+    rows, cols, weights = np.concatenate([rows, cols]), np.concatenate([cols, rows]), np.concatenate([weights] * 2)
     return csr_matrix((weights, (rows, cols)), shape=(h * w, h * w))
 
 

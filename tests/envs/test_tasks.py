@@ -228,6 +228,51 @@ def test_unmoved_camera_reuses_the_last_frame_exactly():
 
 
 @pytest.mark.parametrize("task", GOAL_TASKS)
+def test_random_episodes_load_the_full_field_when_the_agent_leaves_the_limited_one(task):
+    # Random starts are drawn from a field searched only up to distance_range's end; the episode
+    # starts on it and must switch to the full field, with exactly its values, once the agent
+    # walks out of it.
+    env = gym.make(task_id(task), split="train", episodes="random", distance_range=(1.0, 1.5),
+                   image_size=32, max_episode_steps=200)
+    try:
+        base = env.unwrapped
+        env.reset(seed=3)
+        assert base._limited_fields == {0}
+        grid, ep = base.grids[0], base.current_episodes[0]
+        full = grid.distance_field(base.goal_cells(base.houses[0], grid, ep.goal))
+        far = 0.0
+        for _ in range(150):  # flee: forward where that leads away from the goal, else turn
+            pos, head = base.agent_pos[0].numpy(), float(base.agent_heading[0])
+            ahead = pos + base.agent_cfg.forward_step * np.array([np.cos(head), np.sin(head)])
+            here, there = (full[tuple(grid.to_cell(p))] for p in (pos, ahead))
+            flee = grid.is_navigable(ahead) and np.isfinite(there) and there > here
+            _, _, term, trunc, info = env.step(MOVE_FORWARD if flee else TURN_LEFT)
+            iy, ix = grid.to_cell(base.agent_pos[0].numpy())
+            assert float(info["distance_to_goal"][0]) == float(full[iy, ix])
+            far = max(far, float(full[iy, ix]))
+            if far > 1.5:
+                break
+        assert far > 1.5 and not base._limited_fields  # it left the limited field: full field loaded
+    finally:
+        env.close()
+
+
+def test_stop_keeps_the_pose_exactly():
+    env = gym.make("CRL-PointNav-v0", split="val", image_size=32, max_episode_steps=50)
+    try:
+        base = env.unwrapped
+        for k in range(6):
+            env.reset(seed=0, options={"episode_index": k})
+            pose = (base.agent_pos.clone(), base.agent_heading.clone(), base.agent_pitch.clone())
+            count = base.render_count
+            env.step(STOP)
+            assert torch.equal(base.agent_pos, pose[0]) and torch.equal(base.agent_heading, pose[1])
+            assert torch.equal(base.agent_pitch, pose[2]) and base.render_count == count
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize("task", GOAL_TASKS)
 def test_dense_reward_is_habitat_shaping(task):
     """reward = decrease in geodesic distance + the task's slack (+ success reward on success)."""
     env = env_for(task)

@@ -76,6 +76,18 @@ def test_geodesic_matches_euclid_in_open_space_and_detours_around_walls():
     assert np.isinf(d[10, 90])
 
 
+def test_limited_distance_field_is_the_full_field_up_to_the_limit():
+    h = generate_house("train", 0)
+    g = h.grid(0.18)
+    src = np.argwhere(g.nav)[[0, len(np.argwhere(g.nav)) // 2]]
+    full = g.distance_field(src)
+    lim = g.distance_field(src, limit=2.0)
+    finite = np.isfinite(lim)
+    assert np.array_equal(lim[finite], full[finite])  # bit for bit
+    assert finite[full < 2.0 - 1e-5].all() and (full[finite] <= 2.0 + 1e-5).all()  # float32 rounding
+    assert 0 < finite.sum() < np.isfinite(full).sum()
+
+
 def test_open_mask_removes_narrow_passages():
     m = np.zeros((40, 100), dtype=bool)
     m[:, :40] = True
