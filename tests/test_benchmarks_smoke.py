@@ -92,3 +92,18 @@ def test_scale_speed_cpu_backend():
         assert r["steps_per_s"] > 0 and r["rgb_shape"] == [r["num_envs"], 32, 32, 3] and r["mean_pixel"] > 0
     assert data["results"][1]["distinct_first_frames"] == 2  # two workers, two different houses / poses
     assert "| 2 |" in module.format_report(data)
+
+
+def test_turnover_speed_runs_end_to_end(tmp_path):
+    spec = importlib.util.spec_from_file_location("turnover_speed", SCRIPT.parent / "turnover_speed.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    out = tmp_path / "turnover.json"
+    data = module.main(["--tasks", "imagenav", "--steps", "3", "--hidden", "8", "--rollout", "6", "2",
+                        "--repeats", "1", "--json", str(out)])
+    (env,) = data["env"]
+    assert env["task"] == "imagenav" and env["renders_per_reset"] >= 2  # the goal image and the first frame
+    assert all(math.isfinite(env[k]) and env[k] > 0 for k in ("stop_reset_ms", "move_step_ms", "field_full_ms"))
+    assert [r["starts"] for r in data["lstm"]] == ["every step", "3 episodes", "none"]
+    assert all(r["packed"] > 0 and r["stretch loop"] > 0 for r in data["lstm"])
+    assert json.loads(out.read_text())["lstm"][0]["hidden"] == 8
