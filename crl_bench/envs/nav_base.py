@@ -462,7 +462,7 @@ class NavEnv(BaseEnv):
     def _distance_to_goal(self) -> torch.Tensor:
         d = self._lookup(self.dist_field, self.agent_pos)
         if self._limited_fields:  # an agent beyond its limited field: load the full field
-            far = [i for i in self._limited_fields if bool(torch.isinf(d[i]))]
+            far = [i for i in torch.isinf(d).nonzero().flatten().tolist() if i in self._limited_fields]  # one sync
             if far:
                 self._load_full_fields(far)
                 d = self._lookup(self.dist_field, self.agent_pos)
