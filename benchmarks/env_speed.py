@@ -44,13 +44,12 @@ import traceback
 from pathlib import Path
 
 from crl_bench.registry import TASKS  # noqa: E402  (the live task registry)
+from crl_bench.scenes.shading import DEFAULT_SHADER, SHADERS
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from loops import AGENT_RADIUS, EnvLoop, RawLoop, random_walk  # noqa: E402, F401  (re-exported for the tests)
 from peers import MiniWorldLoop  # noqa: E402
 
-RANDOM_ACTIONS = (1, 2, 3)  # MOVE_FORWARD, TURN_LEFT, TURN_RIGHT
-AGENT_RADIUS = 0.18  # NavEnv.AGENT_RADIUS: the grid the agent walks on
-NEAR, FAR = 0.05, 30.0  # NavEnv's camera clipping planes
 SWEEP_TORCH = (1, 2)
 SWEEP_LP = (None, 1, 2)
 SCRIPT = Path(__file__).resolve()
@@ -106,164 +105,6 @@ def machine_info() -> dict:
     }
 
 
-# ---------------------------------------------------------------------------------------------- raw loop
-def random_walk(grid, n: int, seed: int, forward: float = 0.25, turn_deg: float = 30.0,
-                samples: int = 5) -> list[tuple[float, float, float]]:
-    """``n`` poses (x, y, heading) of a random walk with the env's actions and collision rule.
-
-    Starts on a random navigable cell; each step is MOVE_FORWARD (taken only if every one of
-    ``samples`` points along it is navigable, as in ``NavEnv._segment_free``), TURN_LEFT or TURN_RIGHT.
-    """
-    import numpy as np
-
-    rng = np.random.default_rng(seed)
-    cells = np.argwhere(grid.nav)
-    x, y = (float(v) for v in grid.to_world(cells[rng.integers(len(cells))]))
-    heading = float(rng.uniform(-math.pi, math.pi))
-    h, w = grid.nav.shape
-    res, (ox, oy) = grid.resolution, grid.origin
-
-    def free(px: float, py: float) -> bool:
-        ix, iy = math.floor((px - ox) / res), math.floor((py - oy) / res)
-        return 0 <= ix < w and 0 <= iy < h and bool(grid.nav[iy, ix])
-
-    poses = []
-    turn = math.radians(turn_deg)
-    for a in rng.choice(RANDOM_ACTIONS, size=n):
-        if a == 1:
-            tx, ty = x + forward * math.cos(heading), y + forward * math.sin(heading)
-            if all(free(x + t * (tx - x), y + t * (ty - y)) for t in np.linspace(0, 1, samples + 1)[1:]):
-                x, y = tx, ty
-        else:
-            heading = math.remainder(heading + (turn if a == 2 else -turn), 2 * math.pi)
-        poses.append((x, y, heading))
-    return poses
-
-
-def render_device():
-    """The SAPIEN render device a crl-bench env renders on (``NavEnv``'s default ``render_backend``).
-
-    SAPIEN 3.0 renders on one device per process, so the raw scene must use the env's device to
-    share a process with an env (a bare ``sapien.Scene()`` picks its own default device).
-    """
-    import torch
-    from mani_skill.envs.utils.system.backend import parse_sim_and_render_backend
-
-    return parse_sim_and_render_backend("physx_cpu", "gpu" if torch.cuda.is_available() else "cpu").render_device
-
-
-class RawLoop:
-    """A plain SAPIEN scene with the house and one agent camera; :meth:`run` renders frames."""
-
-    def __init__(self, split: str, index: int, size: int, n_poses: int, seed: int = 0):
-        import numpy as np
-        import sapien
-        from mani_skill.render.shaders import set_shader_pack
-        from mani_skill.sensors.camera import CameraConfig
-
-        from crl_bench.envs.nav_base import AgentConfig, NavEnv
-        from crl_bench.scenes.build import add_house_to_sapien_scene
-        from crl_bench.scenes.house import generate_house
-
-        t0 = time.perf_counter()
-        agent = AgentConfig()
-        self.height = agent.camera_height
-        house = generate_house(split, index, NavEnv.HOUSE_CONFIG)
-        shader = CameraConfig("probe", sapien.Pose(), 4, 4, 1.0, NEAR, FAR)  # the env's default shader pack
-        self.shader_pack = shader.shader_config.shader_pack
-        set_shader_pack(shader.shader_config)
-        self.scene = sapien.Scene([sapien.physx.PhysxCpuSystem(), sapien.render.RenderSystem(render_device())])
-        add_house_to_sapien_scene(self.scene, house)
-        hfov = math.radians(agent.hfov)
-        fovy = 2 * math.atan(math.tan(hfov / 2) * size / size)  # square image: fovy == hfov
-        self.camera = self.scene.add_camera("bench", size, size, fovy, NEAR, FAR)
-        self.poses = [sapien.Pose([x, y, self.height], [math.cos(h / 2), 0.0, 0.0, math.sin(h / 2)])
-                      for x, y, h in random_walk(house.grid(AGENT_RADIUS), n_poses, seed, agent.forward_step,
-                                                 agent.turn_angle, agent.collision_samples)]
-        self.setup_s = time.perf_counter() - t0
-        self.i = 0
-        self.last = np.zeros((size, size, 3), np.uint8)
-
-    def frame(self):
-        """One frame at the next pose of the walk: (H, W, 3) uint8."""
-        import numpy as np
-
-        self.camera.entity.set_pose(self.poses[self.i % len(self.poses)])
-        self.i += 1
-        self.scene.update_render()
-        self.camera.take_picture()
-        img = self.camera.get_picture("Color")
-        if img.dtype != np.uint8:  # float shader packs: [0, 1] RGBA
-            img = (np.clip(img, 0.0, 1.0) * 255).astype(np.uint8)
-        self.last = np.ascontiguousarray(img[..., :3])
-        return self.last
-
-    def run(self, n: int) -> float:
-        """Render ``n`` frames; seconds taken."""
-        t0 = time.perf_counter()
-        for _ in range(n):
-            self.frame()
-        return time.perf_counter() - t0
-
-    def close(self) -> None:
-        self.camera = None
-        self.scene = None
-
-
-# ---------------------------------------------------------------------------------------------- env loop
-class EnvLoop:
-    """A crl-bench env on one house; :meth:`run` takes random steps (resets excluded from the time)."""
-
-    def __init__(self, task: str, split: str, index: int, size: int, seed: int = 0):
-        import gymnasium as gym
-        import numpy as np
-
-        import crl_bench  # noqa: F401  (registers the tasks)
-
-        t0 = time.perf_counter()
-        self.env = gym.make(TASKS[task], split=split, house_indices=[index], image_size=size)
-        t1 = time.perf_counter()
-        obs, _ = self.env.reset(seed=seed)
-        self.make_s, self.reset_s = t1 - t0, time.perf_counter() - t1
-        self.rgb_shape = tuple(self._rgb(obs).shape)
-        self.rng = np.random.default_rng(seed)
-        self.seed = seed
-        self.resets = 0
-        self.last = None
-
-    @staticmethod
-    def _rgb(obs):
-        import numpy as np
-        import torch
-
-        rgb = obs["rgb"]
-        return rgb.cpu().numpy() if torch.is_tensor(rgb) else np.asarray(rgb)
-
-    def run(self, n: int) -> float:
-        """Take ``n`` steps; seconds taken, not counting resets at episode ends."""
-        actions = self.rng.choice(RANDOM_ACTIONS, size=n)
-        reset_time = 0.0
-        base = self.env.unwrapped
-        renders0 = getattr(base, "render_count", 0)
-        t0 = time.perf_counter()
-        for a in actions:
-            obs, _, terminated, truncated, _ = self.env.step(int(a))
-            self.last = self._rgb(obs)
-            if bool(terminated) or bool(truncated):
-                tr = time.perf_counter()
-                self.resets += 1
-                renders0 += 1  # the reset's frame is not a step's
-                self.env.reset(seed=self.seed + self.resets)
-                reset_time += time.perf_counter() - tr
-        seconds = time.perf_counter() - t0 - reset_time
-        # steps whose camera did not move (a blocked MOVE_FORWARD) reuse the last frame: count renders
-        self.rendered_fraction = (getattr(base, "render_count", 0) - renders0) / max(1, n)
-        return seconds
-
-    def close(self) -> None:
-        self.env.close()
-
-
 # ---------------------------------------------------------------------------------------------- measuring
 def _rates(n: int, seconds: list[float]) -> dict:
     rates = [n / s for s in seconds]
@@ -272,10 +113,10 @@ def _rates(n: int, seconds: list[float]) -> dict:
 
 
 def measure_size(task: str, split: str, index: int, size: int, steps: int, warmup: int, repeats: int = 1,
-                 seed: int = 0, which: tuple[str, ...] = ("raw", "env")) -> dict:
+                 seed: int = 0, which: tuple[str, ...] = ("raw", "env"), shader: str = DEFAULT_SHADER) -> dict:
     """Raw and env loops in this process at one image size; timed runs interleave raw/env per repeat."""
-    raw = RawLoop(split, index, size, warmup + steps * repeats, seed) if "raw" in which else None
-    env = EnvLoop(task, split, index, size, seed) if "env" in which else None
+    raw = RawLoop(split, index, size, warmup + steps * repeats, seed, shader) if "raw" in which else None
+    env = EnvLoop(task, split, index, size, seed, shader) if "env" in which else None
     mw = MiniWorldLoop(size, seed) if "miniworld" in which else None
     loops = (("raw", raw), ("env", env), ("miniworld", mw))
     t_warm = {}
@@ -287,7 +128,7 @@ def measure_size(task: str, split: str, index: int, size: int, steps: int, warmu
         for name, loop in loops:
             if loop is not None:
                 times[name].append(loop.run(steps))
-    out: dict = {"size": size}
+    out: dict = {"size": size, "shader": shader}
     if raw is not None:
         out["raw"] = {**_rates(steps, times["raw"]), "setup_s": raw.setup_s, "warmup_s": t_warm["raw"],
                       "shader_pack": raw.shader_pack, "mean_pixel": float(raw.last.mean())}
@@ -320,7 +161,7 @@ torch.set_num_threads({threads})
 import gymnasium as gym
 import crl_bench
 t1 = time.perf_counter()
-env = gym.make({task_id!r}, split={split!r}, house_indices=[{index}], image_size={size})
+env = gym.make({task_id!r}, split={split!r}, house_indices=[{index}], image_size={size}, shader={shader!r})
 t2 = time.perf_counter()
 env.reset(seed=0)
 t3 = time.perf_counter()
@@ -332,9 +173,10 @@ print("RESULT " + json.dumps(dict(import_s=t1 - t0, make_s=t2 - t1, reset_s=t3 -
 
 
 def measure_startup(task: str, split: str, index: int, size: int, torch_threads: int = 1,
-                    extra_env: dict | None = None, timeout: float = 600.0) -> dict:
+                    extra_env: dict | None = None, timeout: float = 600.0, shader: str = DEFAULT_SHADER) -> dict:
     """``import`` / ``gym.make`` / first ``reset`` / first ``step`` seconds in a fresh ``python -c`` process."""
-    code = _STARTUP_CODE.format(threads=torch_threads, task_id=TASKS[task], split=split, index=index, size=size)
+    code = _STARTUP_CODE.format(threads=torch_threads, task_id=TASKS[task], split=split, index=index, size=size,
+                               shader=shader)
     env = dict(os.environ, **(extra_env or {}))
     t0 = time.perf_counter()
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=REPO,
@@ -350,14 +192,15 @@ def measure_startup(task: str, split: str, index: int, size: int, torch_threads:
 
 
 def _worker(kind: str, task: str, split: str, index: int, size: int, steps: int, warmup: int, seed: int,
-            torch_threads: int, barrier, queue) -> None:
+            torch_threads: int, shader: str, barrier, queue) -> None:
     """One measuring process of :func:`measure_parallel`: set up, warm up, wait for all, time ``steps``."""
     try:
         import torch
 
         torch.set_num_threads(torch_threads)
-        loop = (RawLoop(split, index, size, warmup + steps, seed) if kind == "raw"
-                else MiniWorldLoop(size, seed) if kind == "miniworld" else EnvLoop(task, split, index, size, seed))
+        loop = (RawLoop(split, index, size, warmup + steps, seed, shader) if kind == "raw"
+                else MiniWorldLoop(size, seed) if kind == "miniworld"
+                else EnvLoop(task, split, index, size, seed, shader))
         loop.run(warmup)
         barrier.wait(timeout=900)
         start = time.monotonic()
@@ -371,14 +214,14 @@ def _worker(kind: str, task: str, split: str, index: int, size: int, steps: int,
 
 
 def measure_parallel(kind: str, processes: int, task: str, split: str, index: int, size: int, steps: int,
-                     warmup: int, seed: int = 0, torch_threads: int = 1) -> dict:
+                     warmup: int, seed: int = 0, torch_threads: int = 1, shader: str = DEFAULT_SHADER) -> dict:
     """``kind`` ('raw', 'env' or 'miniworld') loops in ``processes`` forkserver workers timed over the same window."""
     import multiprocessing as mp
 
     ctx = mp.get_context("forkserver")
     barrier, queue = ctx.Barrier(processes), ctx.Queue()
     procs = [ctx.Process(target=_worker, args=(kind, task, split, index, size, steps, warmup, seed + 1 + k,
-                                               torch_threads, barrier, queue)) for k in range(processes)]
+                                               torch_threads, shader, barrier, queue)) for k in range(processes)]
     for p in procs:
         p.start()
     results: list[dict] = []
@@ -444,26 +287,37 @@ def format_report(data: dict) -> str:
               f"- torch threads {m['torch_threads']}, LP_NUM_THREADS {m['LP_NUM_THREADS']}; "
               f"{c['steps']} timed steps x {c['repeats']} run(s) after {c['warmup']} warm-up steps", ""]
     res = data["results"]
+    # MiniWorld runs once per size (with the first shader): every row of that size compares with it
+    mw_of = {r["size"]: r["miniworld"] for r in res if "miniworld" in r}
+    pmw_of = {r["size"]: r["parallel"]["miniworld"] for r in res if "miniworld" in r.get("parallel", {})}
+
+    def over(a: dict | None, b: dict | None, key: str = "fps") -> float | None:
+        return a[key] / b[key] if a and b else None
+
     if any("raw" in r or "env" in r or "miniworld" in r for r in res):
-        lines += ["| size | raw SAPIEN frames/s | env steps/s | env/raw | env renders/step | env rendered/raw | "
-                  "MiniWorld steps/s | env/MiniWorld | raw ms/frame | env ms/step | env overhead ms/step |",
-                  "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+        lines += ["| size | shader | raw SAPIEN frames/s | env steps/s | env/raw | env renders/step "
+                  "| env rendered/raw | MiniWorld steps/s | env/MiniWorld | raw ms/frame | env ms/step "
+                  "| env overhead ms/step |",
+                  "|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
         for r in res:
-            raw, env, mw = r.get("raw"), r.get("env"), r.get("miniworld")
-            lines.append(f"| {r['size']} | {_f(raw and raw['fps'])} | {_f(env and env['fps'])} | "
+            raw, env, mw = r.get("raw"), r.get("env"), mw_of.get(r["size"])
+            lines.append(f"| {r['size']} | {r.get('shader', '-')} | {_f(raw and raw['fps'])} | "
+                         f"{_f(env and env['fps'])} | "
                          f"{_f(r.get('ratio_env_over_raw'), 2)} | {_f(env and env.get('rendered_fraction'), 2)} | "
                          f"{_f(r.get('ratio_env_rendered_over_raw'), 2)} | {_f(mw and mw['fps'])} | "
-                         f"{_f(r.get('ratio_env_over_miniworld'), 2)} | {_f(raw and raw['ms_per_frame'], 2)} | "
+                         f"{_f(over(env, mw), 2)} | {_f(raw and raw['ms_per_frame'], 2)} | "
                          f"{_f(env and env['ms_per_frame'], 2)} | {_f(r.get('env_overhead_ms'), 2)} |")
         lines.append("")
     if any("startup" in r for r in res):
         lines += ["Fresh process (`python -c`):", "",
-                  "| size | import s | gym.make s | first reset s | make + reset s | first step s | process wall s |",
-                  "|---:|---:|---:|---:|---:|---:|---:|"]
+                  "| size | shader | import s | gym.make s | first reset s | make + reset s | first step s "
+                  "| process wall s |",
+                  "|---:|---|---:|---:|---:|---:|---:|---:|"]
         for r in res:
             s = r.get("startup")
             if s:
-                lines.append(f"| {r['size']} | {_f(s['import_s'], 2)} | {_f(s['make_s'], 2)} | {_f(s['reset_s'], 2)} | "
+                lines.append(f"| {r['size']} | {r.get('shader', '-')} | {_f(s['import_s'], 2)} | "
+                             f"{_f(s['make_s'], 2)} | {_f(s['reset_s'], 2)} | "
                              f"{_f(s['make_plus_reset_s'], 2)} | {_f(s['first_step_s'], 3)} | "
                              f"{_f(s['process_wall_s'], 2)} |")
         lines.append("")
@@ -471,9 +325,10 @@ def format_report(data: dict) -> str:
         p = next(r["parallel"] for r in res if "parallel" in r)
         n = next(iter(p.values()))["processes"]
         lines += [f"{n} worker processes (forkserver), total = sum of the workers' rates:", "",
-                  f"| size | raw frames/s, {n} procs | raw scaling | env steps/s, {n} procs | env scaling | env/raw | "
+                  f"| size | shader | raw frames/s, {n} procs | raw scaling | env steps/s, {n} procs | env scaling "
+                  f"| env/raw | "
                   f"MiniWorld steps/s, {n} procs | env/MiniWorld |",
-                  "|---:|---:|---:|---:|---:|---:|---:|---:|"]
+                  "|---:|---|---:|---:|---:|---:|---:|---:|---:|"]
         for r in res:
             p = r.get("parallel")
             if not p:
@@ -482,9 +337,10 @@ def format_report(data: dict) -> str:
             sraw = praw and "raw" in r and praw["total_fps"] / r["raw"]["fps"]
             senv = penv and "env" in r and penv["total_fps"] / r["env"]["fps"]
             ratio = praw and penv and penv["total_fps"] / praw["total_fps"]
-            pmw = p.get("miniworld")
-            rmw = pmw and penv and penv["total_fps"] / pmw["total_fps"]
-            lines.append(f"| {r['size']} | {_f(praw and praw['total_fps'])} | {_f(sraw or None, 2)}x | "
+            pmw = pmw_of.get(r["size"])
+            rmw = over(penv, pmw, "total_fps")
+            lines.append(f"| {r['size']} | {r.get('shader', '-')} | {_f(praw and praw['total_fps'])} | "
+                         f"{_f(sraw or None, 2)}x | "
                          f"{_f(penv and penv['total_fps'])} | {_f(senv or None, 2)}x | {_f(ratio or None, 2)} | "
                          f"{_f(pmw and pmw['total_fps'])} | {_f(rmw or None, 2)} |")
         lines.append("")
@@ -525,6 +381,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--measure", nargs="+", choices=("raw", "env", "miniworld", "startup"),
                    default=["raw", "env", "startup"],
                    help="which measurements to run (miniworld: MiniWorld-FourRooms-v0 at the same size)")
+    p.add_argument("--shader", nargs="+", choices=SHADERS, default=[DEFAULT_SHADER],
+                   help="camera shader pack(s) of both loops; several: each measured in turn, per size")
     p.add_argument("--json", type=Path, default=None, help="write the results here")
     p.add_argument("--quiet", action="store_true", help="do not print the report")
     return p
@@ -540,17 +398,19 @@ def run_benchmark(args: argparse.Namespace) -> dict:
     results = []
     if not args.sweep_only:
         for size in args.size:
-            which = tuple(w for w in ("raw", "env", "miniworld") if w in args.measure)
-            r = (measure_size(args.task, args.split, args.index, size, args.steps, args.warmup, args.repeats,
-                              args.seed, which) if which else {"size": size})
-            if "startup" in args.measure:
-                r["startup"] = measure_startup(args.task, args.split, args.index, size, args.torch_threads)
-            if args.processes > 1:
-                r["parallel"] = {kind: measure_parallel(kind, args.processes, args.task, args.split, args.index,
-                                                        size, args.steps, args.warmup, args.seed, args.torch_threads)
-                                 for kind in ("raw", "env", "miniworld") if kind in args.measure
-                                 or (not which and kind != "miniworld")}
-            results.append(r)
+            for k, shader in enumerate(args.shader):  # MiniWorld does not depend on our shader: once per size
+                kinds = [w for w in ("raw", "env", "miniworld") if w in args.measure and (w != "miniworld" or k == 0)]
+                r = (measure_size(args.task, args.split, args.index, size, args.steps, args.warmup, args.repeats,
+                                  args.seed, tuple(kinds), shader) if kinds else {"size": size, "shader": shader})
+                if "startup" in args.measure:
+                    r["startup"] = measure_startup(args.task, args.split, args.index, size, args.torch_threads,
+                                                   shader=shader)
+                if args.processes > 1:
+                    r["parallel"] = {kind: measure_parallel(kind, args.processes, args.task, args.split, args.index,
+                                                            size, args.steps, args.warmup, args.seed,
+                                                            args.torch_threads, shader)
+                                     for kind in (kinds or ["raw", "env"])}
+                results.append(r)
     data = {"machine": machine, "config": config, "results": results}
     if args.sweep_threads or args.sweep_only:
         lp = [None if v == "unset" else int(v) for v in args.sweep_lp]

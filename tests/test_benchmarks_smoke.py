@@ -50,23 +50,27 @@ def test_env_speed_runs_end_to_end(env_speed, tmp_path):
         assert math.isfinite(r[k]["fps"]) and r[k]["fps"] > 0
         assert r[k]["frames_per_run"] == 10
         assert r[k]["mean_pixel"] > 0  # something was rendered
-    assert r["raw"]["shader_pack"] == "minimal"
+    assert r["raw"]["shader_pack"] == r["shader"] == "lambert"  # the default shader
     assert r["env"]["rgb_shape"] == [1, 32, 32, 3]
     assert math.isfinite(r["ratio_env_over_raw"]) and r["ratio_env_over_raw"] > 0
     assert json.loads(out.read_text())["results"][0]["size"] == 32
     report = env_speed.format_report(data)
-    assert "| size | raw SAPIEN frames/s | env steps/s | env/raw |" in report
-    assert "| 32 |" in report
+    assert "| size | shader | raw SAPIEN frames/s | env steps/s | env/raw |" in report
+    assert "| 32 | lambert |" in report
 
 
 def test_miniworld_side_by_side(env_speed):
     data = env_speed.main(["--size", "32", "--steps", "10", "--warmup", "2", "--measure", "env", "miniworld",
-                           "--quiet"], allow_reexec=False)
-    (r,) = data["results"]
+                           "--shader", "lambert", "minimal", "--quiet"], allow_reexec=False)
+    r, r2 = data["results"]  # one row per shader; MiniWorld measured once per size, with the first
+    assert (r["shader"], r2["shader"]) == ("lambert", "minimal") and "miniworld" not in r2
     mw = r["miniworld"]
     assert mw["rgb_shape"] == [32, 32, 3] and mw["mean_pixel"] > 0 and mw["fps"] > 0
     assert r["ratio_env_over_miniworld"] == pytest.approx(r["env"]["fps"] / mw["fps"])
-    assert "| MiniWorld steps/s | env/MiniWorld |" in env_speed.format_report(data)
+    report = env_speed.format_report(data)
+    assert "| MiniWorld steps/s | env/MiniWorld |" in report
+    row = next(ln for ln in report.splitlines() if ln.startswith("| 32 | minimal |"))
+    assert f"| {r2['env']['fps'] / mw['fps']:.2f} |" in row  # the minimal row is compared with the same MiniWorld
 
 
 def test_pretrain_speed_runs_end_to_end(tmp_path):

@@ -29,6 +29,7 @@ from crl_bench.doctor import check_rendering
 from crl_bench.envs.episodes import Episode, load_episodes
 from crl_bench.scenes.build import build_house_actor
 from crl_bench.scenes.house import SPLIT_SIZES, SPLITS, HouseConfig, generate_house
+from crl_bench.scenes.shading import DEFAULT_SHADER, check_shader, shader_config, use_shader
 
 STOP, MOVE_FORWARD, TURN_LEFT, TURN_RIGHT, LOOK_UP, LOOK_DOWN = range(6)
 ACTION_NAMES = ("STOP", "MOVE_FORWARD", "TURN_LEFT", "TURN_RIGHT", "LOOK_UP", "LOOK_DOWN")
@@ -99,6 +100,8 @@ class NavEnv(BaseEnv):
         torch_threads: on the CPU renderer, set torch's intra-op threads of this process to this
             (default 1: more torch threads slow lavapipe by up to 3.5x, see BENCHMARKS.md); None
             leaves them alone. Ignored on GPU.
+        shader: the camera's shader pack, ``"lambert"`` (default) or ManiSkill's ``"minimal"``
+            (:mod:`crl_bench.scenes.shading`).
         **kwargs: passed to ManiSkill's ``BaseEnv`` (``num_envs``, ``sim_backend``, ...).
     """
 
@@ -124,7 +127,7 @@ class NavEnv(BaseEnv):
                  house_indices: list[int] | None = None, agent_config: AgentConfig = AgentConfig(),
                  distance_range: tuple[float, float] | None = None, episodes_per_house: int = 1,
                  min_steps_per_house: int = 0, slack_reward: float | None = None,
-                 torch_threads: int | None = 1,
+                 torch_threads: int | None = 1, shader: str = DEFAULT_SHADER,
                  robot_uids="none", **kwargs):
         split = self.DEFAULT_SPLIT if split is None else split
         episodes = self.DEFAULT_EPISODES if episodes is None else episodes
@@ -148,6 +151,7 @@ class NavEnv(BaseEnv):
         if len(self.distance_range) != 2 or not 0 <= self.distance_range[0] < self.distance_range[1]:
             raise ValueError(f"distance_range must be (lo, hi) with 0 <= lo < hi, got {distance_range!r}")
         self.image_size = image_size
+        self.shader = check_shader(shader)
         self.episode_mode = episodes
         self.agent_cfg = agent_config
         self._fixed: list[Episode] | None = None
@@ -232,7 +236,11 @@ class NavEnv(BaseEnv):
     def _default_sensor_configs(self):
         s = self.image_size
         return [CameraConfig("rgb", pose=sapien.Pose(), width=s, height=s, fov=np.deg2rad(self.agent_cfg.hfov),
-                             near=0.05, far=30.0, mount=self.camera_mount)]
+                             near=0.05, far=30.0, mount=self.camera_mount, shader_config=shader_config(self.shader))]
+
+    def _setup_sensors(self, options: dict):
+        use_shader(self.shader)  # SAPIEN's shader settings are global: set them right before the camera is made
+        super()._setup_sensors(options)
 
     @property
     def _default_human_render_camera_configs(self):
