@@ -74,7 +74,7 @@ class RawLoop:
         from crl_bench.envs.nav_base import AgentConfig, NavEnv
         from crl_bench.scenes.build import add_house_to_sapien_scene
         from crl_bench.scenes.house import generate_house
-        from crl_bench.scenes.shading import use_shader
+        from crl_bench.scenes.shading import draws_atlas, use_shader
 
         t0 = time.perf_counter()
         agent = AgentConfig()
@@ -83,7 +83,7 @@ class RawLoop:
         self.shader_pack = shader
         use_shader(shader)  # what the env's camera renders with
         self.scene = sapien.Scene([sapien.physx.PhysxCpuSystem(), sapien.render.RenderSystem(render_device())])
-        add_house_to_sapien_scene(self.scene, house)
+        add_house_to_sapien_scene(self.scene, house, atlas=draws_atlas(shader))  # as the env draws it
         hfov = math.radians(agent.hfov)
         fovy = 2 * math.atan(math.tan(hfov / 2) * size / size)  # square image: fovy == hfov
         self.camera = self.scene.add_camera("bench", size, size, fovy, NEAR, FAR)

@@ -29,7 +29,7 @@ from crl_bench.doctor import check_rendering
 from crl_bench.envs.episodes import Episode, load_episodes
 from crl_bench.scenes.build import build_house_actor
 from crl_bench.scenes.house import SPLIT_SIZES, SPLITS, HouseConfig, generate_house
-from crl_bench.scenes.shading import DEFAULT_SHADER, check_shader, shader_config, use_shader
+from crl_bench.scenes.shading import DEFAULT_SHADER, check_shader, draws_atlas, shader_config, use_shader
 
 STOP, MOVE_FORWARD, TURN_LEFT, TURN_RIGHT, LOOK_UP, LOOK_DOWN = range(6)
 ACTION_NAMES = ("STOP", "MOVE_FORWARD", "TURN_LEFT", "TURN_RIGHT", "LOOK_UP", "LOOK_DOWN")
@@ -202,7 +202,8 @@ class NavEnv(BaseEnv):
         self.loaded_houses = list(houses)
         self.houses = [generate_house(self.split, h, self.HOUSE_CONFIG) for h in houses]
         for i, house in enumerate(self.houses):
-            build_house_actor(self.scene, house, i if self.num_envs > 1 else None, name=f"house-{i}")
+            build_house_actor(self.scene, house, i if self.num_envs > 1 else None, name=f"house-{i}",
+                              atlas=draws_atlas(self.shader))
         mount = self.scene.create_actor_builder()
         mount.initial_pose = sapien.Pose()
         self.camera_mount = mount.build_kinematic("camera_mount")

@@ -1,9 +1,12 @@
 """Turn a :class:`~crl_bench.scenes.house.House` into render geometry and SAPIEN actors.
 
 All static geometry of a house is merged into one triangle mesh per material (floors and walls per
-room, one ceiling, one mesh per furniture material and colour), so a house costs a few dozen draw
-calls however much furniture it holds. The same shapes serve the ManiSkill tasks
-(:func:`build_house_actor`) and the raw-SAPIEN benchmark (:func:`add_house_to_sapien_scene`).
+room, one ceiling, one mesh per furniture material and colour): a house costs one draw call per
+material group, some 60-120. With ``atlas=True`` (for the ``lambert`` camera shader, which can
+read it) the whole house is one mesh and one draw call: every group's texture goes into one
+texture atlas and the group's UVs carry which cell to sample (:func:`atlas_shape`). The same
+shapes serve the ManiSkill tasks (:func:`build_house_actor`) and the raw-SAPIEN benchmark
+(:func:`add_house_to_sapien_scene`).
 """
 
 from __future__ import annotations
@@ -84,8 +87,76 @@ def render_material(key: MaterialKey) -> sapien.render.RenderMaterial:
     return mat
 
 
-def render_shapes(house: House) -> list[sapien.render.RenderShapeTriangleMesh]:
-    """One SAPIEN triangle-mesh render shape per material group of the house."""
+ATLAS_COLUMNS = 16
+"""Cells per row of a house's texture atlas."""
+ATLAS_CELL = 64
+"""Texels per side of a texture in the atlas (:func:`textures.make_texture`'s default size)."""
+ATLAS_PAD = 8
+"""Texels of wrapped-around texture on each side of a cell, so bilinear filtering and the 4 mip
+levels (80 -> 10 texels per cell) never read a neighbouring cell."""
+ATLAS_UV_STRIDE = 64.0
+"""UV units from one cell's coordinates to the next: a group's UVs are shifted by whole repeats to
+start in [0, 1) and then by ``stride * (column, row)``; the shader recovers the cell and the
+repeat from them. Must exceed a group's UV extent (the largest seen: 22 repeats)."""
+
+
+def _atlas_image(images: list[np.ndarray]) -> np.ndarray:
+    """Pack (64, 64, 4) textures into one atlas image, each wrapped by ``ATLAS_PAD`` texels."""
+    stride = ATLAS_CELL + 2 * ATLAS_PAD
+    rows = -(-len(images) // ATLAS_COLUMNS)
+    atlas = np.zeros((rows * stride, ATLAS_COLUMNS * stride, 4), dtype=np.uint8)
+    for i, img in enumerate(images):
+        if img.shape != (ATLAS_CELL, ATLAS_CELL, 4):
+            raise ValueError(f"atlas textures must be {ATLAS_CELL}x{ATLAS_CELL} RGBA, got {img.shape}")
+        r, c = divmod(i, ATLAS_COLUMNS)
+        atlas[r * stride:(r + 1) * stride, c * stride:(c + 1) * stride] = np.pad(
+            img, ((ATLAS_PAD, ATLAS_PAD), (ATLAS_PAD, ATLAS_PAD), (0, 0)), mode="wrap")
+    return atlas
+
+
+def atlas_uvs(uvs: np.ndarray, cell: int) -> np.ndarray:
+    """A group's UVs moved to atlas cell ``cell``: shifted by whole repeats to start in [0, 1),
+    then by ``ATLAS_UV_STRIDE`` per column and row (the lambert shader undoes both)."""
+    local = uvs - np.floor(uvs.min(axis=0))
+    if local.max() >= ATLAS_UV_STRIDE:
+        raise ValueError(f"a material group spans {local.max():.1f} texture repeats, more than the atlas "
+                         f"UV stride {ATLAS_UV_STRIDE}")
+    r, c = divmod(cell, ATLAS_COLUMNS)
+    return (local + ATLAS_UV_STRIDE * np.array([c, r])).astype(np.float32)
+
+
+def atlas_shape(house: House) -> sapien.render.RenderShapeTriangleMesh:
+    """The whole house as one render shape whose texture is an atlas of all its groups' textures.
+
+    The material marks itself as an atlas with ``ior = -ATLAS_UV_STRIDE`` (a value no physical
+    material has); only a shader that reads that mark (``assets/shaders/lambert``) draws it right.
+    """
+    groups = house_mesh_groups(house)
+    key = tuple(groups)
+    texture = _ATLASES.pop(key, None)
+    if texture is None:
+        images = [textures.make_texture(k.family, k.seed, k.color, size=ATLAS_CELL) for k in groups]
+        texture = sapien.render.RenderTexture2D(np.ascontiguousarray(_atlas_image(images)), "R8G8B8A8Unorm",
+                                                mipmap_levels=4, address_mode="edge", srgb=True)
+    _ATLASES[key] = texture  # most recently used last
+    while len(_ATLASES) > _ATLAS_CACHE_SIZE:
+        _ATLASES.pop(next(iter(_ATLASES)))
+    mesh = M.merge([M.Mesh(m.vertices, m.faces, m.normals, atlas_uvs(m.uvs, i)) for i, m in enumerate(groups.values())])
+    mat = sapien.render.RenderMaterial(base_color=[1.0, 1.0, 1.0, 1.0], roughness=0.9, specular=0.1)
+    mat.ior = -ATLAS_UV_STRIDE
+    mat.base_color_texture = texture
+    return sapien.render.RenderShapeTriangleMesh(mesh.vertices, mesh.faces, mesh.normals, mesh.uvs, mat)
+
+
+_ATLASES: dict[tuple[MaterialKey, ...], sapien.render.RenderTexture2D] = {}
+_ATLAS_CACHE_SIZE = 8  # houses whose atlas is kept (~4.4 MB each with mip levels)
+
+
+def render_shapes(house: House, atlas: bool = False) -> list[sapien.render.RenderShapeTriangleMesh]:
+    """SAPIEN render shapes of the house: one per material group, or with ``atlas`` the single
+    shape of :func:`atlas_shape`."""
+    if atlas:
+        return [atlas_shape(house)]
     shapes = []
     for key, mesh in house_mesh_groups(house).items():
         shapes.append(sapien.render.RenderShapeTriangleMesh(
@@ -104,10 +175,10 @@ def light_positions(house: House) -> list[tuple[tuple[float, float, float], tupl
     return out
 
 
-def build_house_actor(scene, house: House, scene_idx: int | None, name: str):
+def build_house_actor(scene, house: House, scene_idx: int | None, name: str, atlas: bool = False):
     """Build a house as one static ManiSkill actor (in sub-scene ``scene_idx``) plus its lights."""
     builder = scene.create_actor_builder()
-    for shape in render_shapes(house):
+    for shape in render_shapes(house, atlas):
         builder._procedural_shapes.append(shape)  # ManiSkill's hook for procedural render meshes
     if scene_idx is not None:
         builder.set_scene_idxs([scene_idx])
@@ -119,11 +190,11 @@ def build_house_actor(scene, house: House, scene_idx: int | None, name: str):
     return actor
 
 
-def add_house_to_sapien_scene(scene: sapien.Scene, house: House) -> sapien.Entity:
+def add_house_to_sapien_scene(scene: sapien.Scene, house: House, atlas: bool = False) -> sapien.Entity:
     """Add a house to a plain ``sapien.Scene`` (used by the raw-SAPIEN benchmark)."""
     entity = sapien.Entity()
     comp = sapien.render.RenderBodyComponent()
-    for shape in render_shapes(house):
+    for shape in render_shapes(house, atlas):
         comp.attach(shape)
     entity.add_component(comp)
     scene.add_entity(entity)

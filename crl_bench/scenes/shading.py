@@ -6,9 +6,10 @@ Two packs are available, both giving ``(H, W, 3)`` uint8 RGB:
   albedo texture lit by the house's ambient and point lights with a Lambertian term, gamma 2.2,
   one colour output. It drops what SAPIEN's ``minimal`` pack adds on top of that (a specular
   GGX term, image-based lighting, a position/segmentation target and a second, compositing pass),
-  which the houses' rough, low-specular, dielectric materials barely show: over a 300-frame walk
-  the two packs differ by at most a few levels in 255 (``benchmarks/env_speed.py --measure shaders``
-  and ``tests/scenes/test_shading.py``). On the CPU renderer it is 2-3x faster (BENCHMARKS.md).
+  which the houses' rough, low-specular, dielectric materials barely show: the two packs differ
+  by a few levels in 255 at most (``tests/scenes/test_shading.py``). It also reads a house drawn
+  as one mesh over a texture atlas (:func:`draws_atlas`), one draw call per frame instead of one
+  per material group. On the CPU renderer it is 2-3x faster (BENCHMARKS.md).
 - ``"minimal"``: ManiSkill's default camera pack (the renderer of crl-bench before the ``lambert``
   pack; results in ``baselines/`` made before it say so).
 
@@ -26,6 +27,12 @@ SHADERS = ("lambert", "minimal")
 DEFAULT_SHADER = "lambert"
 COLOR_FORMAT = "r8g8b8a8unorm"
 """Picture format of the Color target: uint8 RGBA, what an RGB observation needs."""
+
+
+def draws_atlas(name: str) -> bool:
+    """Whether pack ``name`` reads a house drawn as one mesh over a texture atlas
+    (:func:`crl_bench.scenes.build.atlas_shape`: one draw call instead of one per material group)."""
+    return check_shader(name) == "lambert"
 
 
 def check_shader(name: str) -> str:

@@ -52,10 +52,28 @@ layout(location = 2) in vec3 inWorldNormal;
 
 layout(location = 0) out vec4 outColor;
 
+// A house drawn as one mesh samples a texture atlas (crl_bench/scenes/build.py: atlas_shape): its
+// material says so with ior = -stride, and each vertex's UV is repeat + stride * (column, row).
+const float ATLAS_CELL = 64.0;  // build.ATLAS_CELL
+const float ATLAS_PAD = 8.0;    // build.ATLAS_PAD
+
+vec4 atlasAlbedo(float stride) {
+  vec2 cell = floor(inUV / stride);
+  vec2 local = inUV - cell * stride;                  // continuous within a group: derivatives for mip levels
+  vec2 size = vec2(textureSize(colorTexture, 0));
+  vec2 scale = vec2(ATLAS_CELL) / size;
+  vec2 uv = (cell * (ATLAS_CELL + 2.0 * ATLAS_PAD) + ATLAS_PAD) / size + fract(local) * scale;
+  return textureGrad(colorTexture, uv, dFdx(local) * scale, dFdy(local) * scale);
+}
+
 void main() {
   vec4 albedo = materialBuffer.baseColor;
   if ((materialBuffer.textureMask & 1) != 0) {
-    albedo = texture(colorTexture, inUV * materialBuffer.textureTransforms[0].zw + materialBuffer.textureTransforms[0].xy);
+    if (materialBuffer.ior < 0.0) {
+      albedo = atlasAlbedo(-materialBuffer.ior);
+    } else {
+      albedo = texture(colorTexture, inUV * materialBuffer.textureTransforms[0].zw + materialBuffer.textureTransforms[0].xy);
+    }
   }
   vec3 n = normalize(inWorldNormal);
   vec3 light = sceneBuffer.ambientLight.rgb;
