@@ -3,11 +3,11 @@
 Measured in one run (see ``benchmarks/README.md`` for what each column means):
 
 1. **raw**: a plain ``sapien.Scene`` (on the env's render device) holding the house
-   (:func:`crl_bench.scenes.build.add_house_to_sapien_scene`) and one camera at the agent's height
-   and field of view, moved each frame along a precomputed
-   random walk over the navigable cells; per frame ``update_render`` + ``take_picture`` +
+   (:func:`crl_bench.scenes.build.add_house_to_sapien_scene`, built as the env builds it) and one
+   camera at the agent's height and field of view; per frame ``update_render`` + ``take_picture`` +
    ``get_picture("Color")`` -> uint8 RGB numpy array. The camera uses the env's shader pack
-   (ManiSkill's ``CameraConfig`` default, ``minimal``), so both loops render the same thing.
+   (``--shader``) and replays the camera poses of the env's run just before it (the same views);
+   in a worker process of its own it follows a random walk over the navigable cells instead.
 2. **env**: ``gym.make(task, split=..., house_indices=[index], image_size=S)``, reset once, then
    ``env.step`` with random actions from {MOVE_FORWARD, TURN_LEFT, TURN_RIGHT}; the RGB observation
    is converted to a numpy array every step. ``gym.make`` + the first ``reset`` are also timed in a
@@ -118,16 +118,22 @@ def measure_size(task: str, split: str, index: int, size: int, steps: int, warmu
     raw = RawLoop(split, index, size, warmup + steps * repeats, seed, shader) if "raw" in which else None
     env = EnvLoop(task, split, index, size, seed, shader) if "env" in which else None
     mw = MiniWorldLoop(size, seed) if "miniworld" in which else None
-    loops = (("raw", raw), ("env", env), ("miniworld", mw))
+    loops = (("env", env), ("raw", raw), ("miniworld", mw))  # the raw loop replays the env's poses
+
+    def run(name, loop, n):
+        if name == "raw" and env is not None:
+            loop.replay(env.poses)
+        return loop.run(n)
+
     t_warm = {}
     for name, loop in loops:
         if loop is not None:
-            t_warm[name] = loop.run(warmup)
+            t_warm[name] = run(name, loop, warmup)
     times: dict[str, list[float]] = {"raw": [], "env": [], "miniworld": []}
     for _ in range(repeats):
         for name, loop in loops:
             if loop is not None:
-                times[name].append(loop.run(steps))
+                times[name].append(run(name, loop, steps))
     out: dict = {"size": size, "shader": shader}
     if raw is not None:
         out["raw"] = {**_rates(steps, times["raw"]), "setup_s": raw.setup_s, "warmup_s": t_warm["raw"],

@@ -1,7 +1,9 @@
 """The loops ``env_speed.py`` times: a raw SAPIEN render loop and a crl-bench env on the same house.
 
-Both render with the same camera shader pack (``--shader``, :mod:`crl_bench.scenes.shading`), so a
-ratio between them measures the env's own overhead, not a difference in what is drawn.
+Both render with the same camera shader pack (``--shader``, :mod:`crl_bench.scenes.shading`) and,
+in one process, the same views (the raw loop replays the camera poses the env's last run took,
+:meth:`RawLoop.replay`), so a ratio between them measures the env's own cost, not a difference in
+what is drawn. Alone (a worker process of its own) the raw loop follows its own random walk.
 """
 
 from __future__ import annotations
@@ -108,6 +110,15 @@ class RawLoop:
         self.last = np.ascontiguousarray(img[..., :3])
         return self.last
 
+    def replay(self, raw_poses) -> None:
+        """Follow these camera poses next (``(1, 7)`` or ``(7,)`` position + wxyz quaternion each, as
+        :attr:`EnvLoop.poses` records them), so both loops render the same views."""
+        import sapien
+
+        self.poses = [sapien.Pose([float(v) for v in p.reshape(-1)[:3]], [float(v) for v in p.reshape(-1)[3:]])
+                      for p in raw_poses]
+        self.i = 0
+
     def run(self, n: int) -> float:
         """Render ``n`` frames; seconds taken."""
         t0 = time.perf_counter()
@@ -140,6 +151,7 @@ class EnvLoop:
         self.seed = seed
         self.resets = 0
         self.last = None
+        self.poses: list = []  # the camera pose after each step of the last run (for RawLoop.replay)
 
     @staticmethod
     def _rgb(obs):
@@ -155,10 +167,12 @@ class EnvLoop:
         reset_time = 0.0
         base = self.env.unwrapped
         renders0 = getattr(base, "render_count", 0)
+        self.poses = poses = []
         t0 = time.perf_counter()
         for a in actions:
             obs, _, terminated, truncated, _ = self.env.step(int(a))
             self.last = self._rgb(obs)
+            poses.append(base._camera_raw_pose)  # a fresh tensor each step: no copy needed
             if bool(terminated) or bool(truncated):
                 tr = time.perf_counter()
                 self.resets += 1
