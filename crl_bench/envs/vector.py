@@ -55,7 +55,14 @@ def make_worker_env(env_id: str, env_kwargs: dict, lp_threads: int | None = None
     ``lp_threads``: lavapipe rasteriser threads of this worker (``LP_NUM_THREADS``, read when the
     renderer starts; a value already in the environment wins). With as many workers as cores,
     one thread each is ~20% faster than lavapipe's default of one per core (BENCHMARKS.md).
+
+    Once the modules are imported, the worker moves every object it holds into the garbage
+    collector's permanent generation (``gc.freeze``): ManiSkill runs a full ``gc.collect()`` each
+    time a new house is loaded, and without hundreds of thousands of long-lived module objects to
+    traverse it takes ~1 ms instead of ~0.1 s.
     """
+    import gc
+
     if lp_threads is not None:
         os.environ.setdefault("LP_NUM_THREADS", str(int(lp_threads)))
     torch.set_num_threads(1)
@@ -63,6 +70,7 @@ def make_worker_env(env_id: str, env_kwargs: dict, lp_threads: int | None = None
 
     import crl_bench  # noqa: F401  (registers the tasks in a fresh process)
 
+    gc.freeze()  # the worker's own process: nothing imported so far is garbage
     return CPUGymWrapper(gym.make(env_id, num_envs=1, sim_backend="physx_cpu", **env_kwargs))
 
 

@@ -49,41 +49,44 @@ def merge(meshes: list[Mesh]) -> Mesh:
 _FACES = [(0, 1.0, 1, 2), (0, -1.0, 1, 2), (1, 1.0, 0, 2), (1, -1.0, 0, 2), (2, 1.0, 0, 1), (2, -1.0, 0, 1)]
 
 
+_CORNER_SIGNS = np.array([(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)])  # (da, db) of a face's corners
+_FACE_TABLE = np.array(_FACES)  # (6, 4): axis, sign, a, b
+# (e_a x e_b) . e_axis per face: with it, whether (0, 1, 2) faces along +n is the sign of
+# h[a] * h[b] * sign * _FACE_HANDEDNESS (the cross product of the face's first two edges, in closed form)
+_FACE_HANDEDNESS = np.array([np.dot(np.cross(np.eye(3)[int(a)], np.eye(3)[int(b)]), np.eye(3)[int(ax)])
+                             for ax, _, a, b in _FACES])
+
+
 def box(center, half_size, uv_scale: float = 1.0, faces: tuple[int, ...] = (0, 1, 2, 3, 4, 5)) -> Mesh:
     """An axis-aligned box; ``faces`` picks which of +x,-x,+y,-y,+z,-z to emit.
 
-    UVs are world-scale: one texture repeat per ``uv_scale`` metres.
+    UVs are world-scale: one texture repeat per ``uv_scale`` metres. Four corners per face
+    (counter-clockwise in the face's (a, b) axes), two triangles facing along the face's normal.
     """
     c = np.asarray(center, dtype=np.float64)
     h = np.asarray(half_size, dtype=np.float64)
-    verts, norms, uvs, tris = [], [], [], []
-    for fi in faces:
-        axis, sign, a, b = _FACES[fi]
-        n = np.zeros(3)
-        n[axis] = sign
-        corners = []
-        for da, db in ((-1, -1), (1, -1), (1, 1), (-1, 1)):
-            p = c.copy()
-            p[axis] += sign * h[axis]
-            p[a] += da * h[a]
-            p[b] += db * h[b]
-            corners.append(p)
-        corners = np.array(corners)
-        base = len(verts)
-        verts.extend(corners)
-        norms.extend([n] * 4)
-        uvs.extend(np.stack([corners[:, a], corners[:, b]], axis=1) / uv_scale)
-        # Orient triangles so they face along +n.
-        e1, e2 = corners[1] - corners[0], corners[2] - corners[0]
-        if np.dot(np.cross(e1, e2), n) > 0:
-            tris.extend([[base, base + 1, base + 2], [base, base + 2, base + 3]])
-        else:
-            tris.extend([[base, base + 2, base + 1], [base, base + 3, base + 2]])
+    idx = np.asarray(faces, dtype=np.int64).reshape(-1)
+    table = _FACE_TABLE[idx]
+    sign = table[:, 1]
+    axis, a, b = (table[:, k].astype(np.int64) for k in (0, 2, 3))
+    nf = len(idx)
+    face, corner = np.arange(nf)[:, None], np.arange(4)[None, :]
+    offset = np.zeros((nf, 4, 3))
+    offset[face, corner, axis[:, None]] = (sign * h[axis])[:, None]
+    offset[face, corner, a[:, None]] = _CORNER_SIGNS[None, :, 0] * h[a][:, None]
+    offset[face, corner, b[:, None]] = _CORNER_SIGNS[None, :, 1] * h[b][:, None]
+    corners = c + offset  # one term added to each coordinate, as c[k] + term
+    normals = np.zeros((nf, 4, 3))
+    normals[face, corner, axis[:, None]] = sign[:, None]
+    uvs = np.stack([corners[face, corner, a[:, None]], corners[face, corner, b[:, None]]], axis=-1) / uv_scale
+    along_n = h[a] * h[b] * sign * _FACE_HANDEDNESS[idx] > 0
+    order = np.where(along_n[:, None, None], np.array([[0, 1, 2], [0, 2, 3]]), np.array([[0, 2, 1], [0, 3, 2]]))
+    tris = order + 4 * np.arange(nf)[:, None, None]
     return Mesh(
-        np.array(verts, dtype=np.float32),
-        np.array(tris, dtype=np.uint32),
-        np.array(norms, dtype=np.float32),
-        np.array(uvs, dtype=np.float32),
+        corners.reshape(-1, 3).astype(np.float32),
+        tris.reshape(-1, 3).astype(np.uint32),
+        normals.reshape(-1, 3).astype(np.float32),
+        uvs.reshape(-1, 2).astype(np.float32),
     )
 
 

@@ -188,3 +188,27 @@ def test_in_process_stop_terminates(pointnav1):
     assert torch.allclose(info["final_obs"]["pointgoal_with_gps_compass"], first["pointgoal_with_gps_compass"])
     assert info["elapsed_steps"].tolist() == [0]
     assert not torch.equal(obs["pointgoal_with_gps_compass"], first["pointgoal_with_gps_compass"])
+
+
+def _worker_gc_probe(queue):
+    import gc
+
+    from crl_bench.envs.vector import make_worker_env
+
+    env = make_worker_env("CRL-Explore-v0", {"split": "val", "image_size": 32})
+    env.reset(seed=0)
+    queue.put(gc.get_freeze_count())
+    env.close()
+
+
+def test_worker_env_freezes_long_lived_objects():
+    """A worker's full gc.collect (ManiSkill runs one per house load) skips the imported modules."""
+    import multiprocessing as mp
+
+    ctx = mp.get_context("forkserver")
+    queue = ctx.Queue()
+    proc = ctx.Process(target=_worker_gc_probe, args=(queue,))
+    proc.start()
+    frozen = queue.get(timeout=300)
+    proc.join(timeout=60)
+    assert frozen > 100_000  # torch, mani_skill, sapien, crl_bench... are in the permanent generation
