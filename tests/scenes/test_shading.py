@@ -125,3 +125,11 @@ def test_env_shader_option_renders_the_same_scene():
         env.close()
     assert obs["lambert"].shape == (1, SIZE, SIZE, 3)
     assert np.abs(obs["lambert"] - obs["minimal"]).mean() < 1.0
+
+
+def test_shader_and_builder_agree_on_the_atlas_layout():
+    import re
+
+    frag = (Path(shader_dir("lambert")) / "gbuffer.frag").read_text()
+    consts = {k: float(v) for k, v in re.findall(r"const float (ATLAS_\w+) = ([0-9.]+);", frag)}
+    assert consts == {"ATLAS_CELL": ATLAS_CELL, "ATLAS_PAD": ATLAS_PAD}
