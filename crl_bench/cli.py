@@ -159,7 +159,10 @@ def pretrain(method: str = "crl", profile: Literal["smoke", "small", "paper"] = 
     cfg = get_profile(profile, method=method, seed=seed, wandb=wandb, **overrides)
     out = out or Path("runs/pretrain") / f"{method}-{profile}-s{seed}"
     summary = run_pretraining(cfg, out, resume=resume, weights=weights)
-    print(json.dumps(summary, indent=2))
+    from crl_bench.rl.distributed import context
+
+    if context().is_main:  # under torchrun, rank 0 reports
+        print(json.dumps(summary, indent=2))
     return 0
 
 
