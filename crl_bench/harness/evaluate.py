@@ -8,6 +8,7 @@ distance).
 
 from __future__ import annotations
 
+import gc
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -99,8 +100,22 @@ def evaluate(env: gym.Env, agent: Agent, episode_indices=None, seed: int = 0,
         raise ValueError("evaluate() needs the fixed episode set (episodes='fixed')")
     if episode_indices is None:
         episode_indices = range(len(base._fixed))
+    # every episode loads its house, and ManiSkill runs a full gc.collect() on each load: keep the
+    # objects alive now (the learner's models, the modules) out of it for the loop
+    freeze = gc.get_freeze_count() == 0
+    if freeze:
+        gc.freeze()
+    try:
+        return _run_episodes(env, agent, list(episode_indices), seed, progress)
+    finally:
+        if freeze:
+            gc.unfreeze()
+
+
+def _run_episodes(env: gym.Env, agent: Agent, episode_indices: list, seed: int, progress: bool) -> list[EpisodeRecord]:
+    base = env.unwrapped
     records = []
-    for k in tqdm(list(episode_indices), desc=f"eval {base.TASK_NAME}/{base.split}", disable=not progress):
+    for k in tqdm(episode_indices, desc=f"eval {base.TASK_NAME}/{base.split}", disable=not progress):
         obs, info = env.reset(seed=seed, options={"episode_index": int(k)})
         agent.reset()
         positions = [base.agent_pos[0].tolist()]

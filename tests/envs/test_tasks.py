@@ -302,3 +302,20 @@ def test_slack_reward_per_task_and_override():
         env.close()
     with pytest.raises(ValueError, match="slack_reward must be a finite number"):
         gym.make("CRL-PointNav-v0", split="val", slack_reward=float("nan"))
+
+
+def test_evaluate_keeps_live_objects_out_of_collections_and_restores_gc():
+    import gc
+
+    class Probe(RandomAgent):
+        frozen: list[int] = []
+
+        def act(self, observations):
+            self.frozen.append(gc.get_freeze_count())
+            return super().act(observations)
+
+    env = env_for("pointnav")
+    assert gc.get_freeze_count() == 0
+    evaluate(env, Probe(seed=0), range(2), progress=False)
+    assert Probe.frozen and min(Probe.frozen) > 10_000  # frozen during the episodes
+    assert gc.get_freeze_count() == 0  # and unfrozen after
