@@ -12,6 +12,7 @@ shapes serve the ManiSkill tasks (:func:`build_house_actor`) and the raw-SAPIEN 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 import sapien
@@ -132,15 +133,7 @@ def atlas_shape(house: House) -> sapien.render.RenderShapeTriangleMesh:
     material has); only a shader that reads that mark (``assets/shaders/lambert``) draws it right.
     """
     groups = house_mesh_groups(house)
-    key = tuple(groups)
-    texture = _ATLASES.pop(key, None)
-    if texture is None:
-        images = [textures.make_texture(k.family, k.seed, k.color, size=ATLAS_CELL) for k in groups]
-        texture = sapien.render.RenderTexture2D(np.ascontiguousarray(_atlas_image(images)), "R8G8B8A8Unorm",
-                                                mipmap_levels=4, address_mode="edge", srgb=True)
-    _ATLASES[key] = texture  # most recently used last
-    while len(_ATLASES) > _ATLAS_CACHE_SIZE:
-        _ATLASES.pop(next(iter(_ATLASES)))
+    texture = _atlas_texture(tuple(groups))
     mesh = M.merge([M.Mesh(m.vertices, m.faces, m.normals, atlas_uvs(m.uvs, i)) for i, m in enumerate(groups.values())])
     mat = sapien.render.RenderMaterial(base_color=[1.0, 1.0, 1.0, 1.0], roughness=0.9, specular=0.1)
     mat.ior = -ATLAS_UV_STRIDE
@@ -148,8 +141,12 @@ def atlas_shape(house: House) -> sapien.render.RenderShapeTriangleMesh:
     return sapien.render.RenderShapeTriangleMesh(mesh.vertices, mesh.faces, mesh.normals, mesh.uvs, mat)
 
 
-_ATLASES: dict[tuple[MaterialKey, ...], sapien.render.RenderTexture2D] = {}
-_ATLAS_CACHE_SIZE = 8  # houses whose atlas is kept (~4.4 MB each with mip levels)
+@lru_cache(maxsize=8)  # the atlases of the last 8 houses (~4.4 MB each with mip levels)
+def _atlas_texture(keys: tuple[MaterialKey, ...]) -> sapien.render.RenderTexture2D:
+    """The atlas texture of a house's material groups, in their order."""
+    images = [textures.make_texture(k.family, k.seed, k.color, size=ATLAS_CELL) for k in keys]
+    return sapien.render.RenderTexture2D(np.ascontiguousarray(_atlas_image(images)), "R8G8B8A8Unorm",
+                                         mipmap_levels=4, address_mode="edge", srgb=True)
 
 
 def render_shapes(house: House, atlas: bool = False) -> list[sapien.render.RenderShapeTriangleMesh]:
