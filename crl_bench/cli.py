@@ -133,7 +133,8 @@ def evaluate(task: str = "objectnav", agent: Literal["oracle", "random"] = "orac
 def pretrain(method: str = "crl", profile: Literal["smoke", "small", "paper"] = "small",
              out: Path | None = None, resume: bool = False, weights: str | None = None,
              total_frames: int | None = None, num_envs: int | None = None, seed: int = 0,
-             backend: str | None = None, device: str | None = None, wandb: bool = False) -> int:
+             backend: str | None = None, device: str | None = None, wandb: bool = False,
+             set: tuple[str, ...] = ()) -> int:
     """Pretrain an encoder by exploration (or load one) and write it in the common checkpoint format.
 
     Args:
@@ -148,14 +149,17 @@ def pretrain(method: str = "crl", profile: Literal["smoke", "small", "paper"] = 
         backend: env backend override (cpu, gpu, auto).
         device: learning device override (cpu, cuda, auto).
         wandb: also log to wandb (offline unless WANDB_MODE is set; needs the wandb package).
+        set: FIELD=VALUE overrides of any PretrainConfig field (e.g. ``--set house_steps=0
+            stop_ends_episode=false``; the field docstrings in crl_bench/profiles.py say what each does).
     """
     from crl_bench.methods import method_class
     from crl_bench.pretrain import run_pretraining
-    from crl_bench.profiles import get_profile
+    from crl_bench.profiles import PretrainConfig, get_profile, parse_overrides
 
     method_class(method)  # a named error before anything starts
     overrides = {k: v for k, v in dict(total_frames=total_frames, num_envs=num_envs, backend=backend,
                                        device=device).items() if v is not None}
+    overrides.update(parse_overrides(PretrainConfig, set))
     cfg = get_profile(profile, method=method, seed=seed, wandb=wandb, **overrides)
     out = out or Path("runs/pretrain") / f"{method}-{profile}-s{seed}"
     summary = run_pretraining(cfg, out, resume=resume, weights=weights)
@@ -240,9 +244,59 @@ def plot(runs: list[Path], out: Path = Path("runs/training_curves.png")) -> int:
     return 0
 
 
+def probe(encoders: list[Path] = [], out: Path = Path("runs/probe"),  # noqa: B006
+          data_dir: Path = Path("runs/probe_data"), image_folder: Path | None = None, random_init_seeds: int = 3,
+          seed: int = 0, bootstrap: int = 1000, no_grids: bool = False) -> int:
+    """Linear probes on frozen encoders (room type, objects, free space, same place; the paper's Table 3).
+
+    Args:
+        encoders: encoder checkpoint directories (or run directories holding encoder/).
+        out: output directory: probe_results.{md,csv,json}, nn_grids/*.png.
+        data_dir: probe data (built there at the encoders' input size when missing).
+        image_folder: also probe a folder of photos in class subfolders (ROOT/<class>/<image>).
+        random_init_seeds: frozen random-init encoders per architecture (the floor; 0: none).
+        seed: seed of the probes, the image-folder split, the grids' queries and the bootstrap.
+        bootstrap: bootstrap replicates of the 95% intervals of the gaps to random-init.
+        no_grids: skip the nearest-neighbour grids.
+    """
+    from crl_bench.probes.run import run_probe
+
+    res = run_probe(encoders, out, data_dir, image_folder, random_init_seeds, seed, bootstrap, not no_grids)
+    print(res["markdown"])
+    print(f"\nwrote {', '.join(str(p) for p in res['paths'].values())}")
+    return 0
+
+
+def probe_data(out: Path = Path("runs/probe_data"), image_size: int = 64, seed: int = 0, val_houses: int = 25,
+               test_houses: int = 50, room_per_class: int = 300, free_per_bin: int = 300, anchors: int = 12) -> int:
+    """Render the probe data sets (frames of held-out houses with simulator labels) into a directory.
+
+    Args:
+        out: data directory (room.npz, free.npz, place.npz, manifest.json).
+        image_size: frame side in pixels (the encoders' input size).
+        seed: seed of every pose.
+        val_houses: val houses 0..N-1 (fitting and early stopping; at most 25).
+        test_houses: test houses 0..N-1 (reported numbers; at most 50).
+        room_per_class: room-type frames per room type and split.
+        free_per_bin: free-space frames per bin and split.
+        anchors: same-place queries per test house.
+    """
+    from crl_bench.probes.data import ProbeDataConfig, build_probe_data
+    from crl_bench.probes.run import describe_data
+
+    cfg = ProbeDataConfig(image_size=image_size, seed=seed, val_houses=tuple(range(val_houses)),
+                          test_houses=tuple(range(test_houses)), room_per_class=room_per_class,
+                          free_per_bin=free_per_bin, anchors=anchors, distractors=anchors)
+    manifest = build_probe_data(out, cfg)
+    print(describe_data(out))
+    print(f"built in {manifest['build_seconds']} s")
+    return 0
+
+
 COMMANDS = {
     "doctor": doctor, "scene": scene, "episodes": episodes, "evaluate": evaluate,
     "pretrain": pretrain, "plot-pretrain": plot_pretrain, "run": run, "table": table, "plot": plot,
+    "probe": probe, "probe-data": probe_data,
 }
 
 

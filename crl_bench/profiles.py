@@ -95,7 +95,40 @@ class PretrainConfig(PPOConfig):
     rep_batch_size: int = 256
     """Frames per representation update."""
     reward_norm: bool = True
-    """Divide intrinsic rewards by the running std of the discounted intrinsic return."""
+    """Divide intrinsic rewards by a running scale (which one: ``reward_norm_stat``)."""
+    reward_norm_stat: str = "return_std"
+    """The scale intrinsic rewards are divided by. ``return_std``: the running std of the discounted
+    intrinsic return, every step's return a sample (the paper, l. 268: "following [Burda et al.],
+    we normalize rewards by the standard deviation", read as Burda et al.'s return filter);
+    ``reward_std``: the running std of the raw rewards (the paper's words taken literally);
+    ``rollout_return_var``: the running *variance* of the discounted return with one sample per
+    env per rollout (the authors' code, yilundu/crl, as REFERENCES.md and issue 12 record it)."""
+    reward_shuffle: bool = False
+    """Ablation control: permute the normalised intrinsic rewards within each rollout before PPO
+    sees them (same distribution, no content). Never on in a real run."""
+    # --- schedule of the exploration (issue 12)
+    house_steps: int = 10_000
+    """Steps an env spends in a house before it loads another; the episodes in between start at new
+    random poses of the same house, so places are revisited and can become familiar (habitat-lab's
+    ``ENVIRONMENT.ITERATOR_OPTIONS.MAX_SCENE_REPEAT_STEPS: 10000``, which the authors' habitat fork
+    keeps; the paper is silent). 0: a new house every episode (crl-bench before issue 12)."""
+    stop_ends_episode: bool = True
+    """STOP ends an exploration episode (the authors pretrain inside habitat's PointNav, where STOP
+    ends it; the paper is silent). False: STOP is a no-op that keeps the view (before issue 12)."""
+    rep_sampling: str = "disjoint"
+    """How the representation updates draw frames from the rollout: ``disjoint``: the rollout is
+    shuffled and cut into disjoint batches of ``rep_batch_size`` (reshuffled when used up), as PPO's
+    minibatches (the paper, l. 271: "we optimize both pi and M using collected minibatches of data
+    from PPO"; the authors' code slices the whole rollout); ``replacement``: each batch drawn with
+    replacement (crl-bench before issue 12)."""
+    diagnostics: bool = True
+    """Log exploration diagnostics per update (``crl_bench.diagnostics``): action shares, frames
+    unchanged, blocked moves, pitch at its limit, the CRL reward of the method's SimCLR model on the
+    rollout and on a fixed set of held-out frames, pixel diversity. Costs ~5% of an update."""
+    normalize_advantages: bool = False
+    """Standardise the advantages of each minibatch. Pretraining: off (every config of the authors'
+    code sets ``use_normalized_advantage: False``; the paper is silent): standardising a noisy
+    intrinsic reward's advantages scales its noise to unit size (issue 12)."""
     # --- baselines
     counts_beta: float = 0.01
     """Count bonus scale beta / sqrt(n) (Tang et al. 2017)."""
@@ -117,6 +150,19 @@ class PretrainConfig(PPOConfig):
     extra: dict = field(default_factory=dict)
     """Free-form notes stored in the manifest."""
 
+    def __post_init__(self):
+        for name, valid in (("reward_norm_stat", REWARD_NORM_STATS), ("rep_sampling", REP_SAMPLING)):
+            if getattr(self, name) not in valid:
+                raise ValueError(f"{name}={getattr(self, name)!r} is not one of {', '.join(valid)}")
+        if not isinstance(self.house_steps, int) or self.house_steps < 0:
+            raise ValueError(f"house_steps must be an int >= 0, got {self.house_steps!r}")
+
+
+REWARD_NORM_STATS = ("return_std", "reward_std", "rollout_return_var")
+"""Valid :attr:`PretrainConfig.reward_norm_stat` values."""
+REP_SAMPLING = ("disjoint", "replacement")
+"""Valid :attr:`PretrainConfig.rep_sampling` values."""
+
 
 
 PROFILES: dict[str, PretrainConfig] = {
@@ -124,7 +170,7 @@ PROFILES: dict[str, PretrainConfig] = {
         num_envs=1, image_size=64, max_episode_steps=24, total_frames=64, backend="cpu",
         policy_encoder="small_cnn", hidden_size=64, rollout_steps=16, ppo_epochs=1, num_minibatches=1,
         encoder="small_cnn", projection_hidden=64, rep_updates=1, rep_batch_size=16,
-        rnd_feature_dim=64, rnd_init_steps=8, checkpoint_every=2, device="cpu",
+        rnd_feature_dim=64, rnd_init_steps=8, checkpoint_every=2, device="cpu", diagnostics=False,
     ),
     "small": PretrainConfig(
         num_envs=2, image_size=64, max_episode_steps=250, total_frames=90_000, backend="cpu",
@@ -134,6 +180,31 @@ PROFILES: dict[str, PretrainConfig] = {
     "paper": PretrainConfig(),
 }
 """The scale profiles: ``smoke`` (seconds, tests), ``small`` (a 2-core CPU), ``paper`` (GPUs)."""
+
+
+def parse_overrides(config_cls, items) -> dict:
+    """``["field=value", ...]`` -> ``{field: value}`` typed by ``config_cls``'s field defaults (bool:
+    true/false/1/0; int; float; str); ValueError naming an unknown field or a bad value."""
+    fields = {f.name: f for f in dataclasses.fields(config_cls)}
+    out = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        if not sep or name not in fields:
+            raise ValueError(f"bad override {item!r}: expected FIELD=VALUE with FIELD one of {', '.join(fields)}")
+        default = fields[name].default
+        try:
+            if isinstance(default, bool):
+                if text.lower() not in ("true", "false", "1", "0"):
+                    raise ValueError(text)
+                value = text.lower() in ("true", "1")
+            elif isinstance(default, (int, float, str)):
+                value = type(default)(text)
+            else:
+                raise ValueError(f"{name} cannot be set from the command line")
+        except ValueError as e:
+            raise ValueError(f"bad override {item!r}: {name} takes a {type(default).__name__} ({e})") from None
+        out[name] = value
+    return out
 
 
 def get_profile(name: str, **overrides) -> PretrainConfig:

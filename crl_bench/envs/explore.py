@@ -8,9 +8,12 @@
 - Randomizations: on every reset a random house of the split (default ``pretrain``) and a random
   navigable start pose (heading uniform in [-pi, pi)); ``episodes="fixed"`` replays the committed
   start poses of ``tasks/explore/<split>.json`` (train, val, test).
-- Success: none (``STOP`` is a no-op; episodes end at the step limit, 500 by default).
+- Success: none. ``STOP`` is a no-op and episodes end at the step limit (500 by default); with
+  ``stop_ends_episode=True`` (what pretraining uses, as the CRL authors pretrain inside PointNav)
+  STOP ends the episode (``info["fail"]``, ManiSkill's termination flag).
 - Metrics: ``info["tiles_visited"]``: distinct 0.1 m floor tiles visited in the episode (the CRL
-  authors' coverage measure).
+  authors' coverage measure); ``info["blocked"]`` (the last forward move hit something) and
+  ``info["pitch_at_limit"]`` (diagnostics of every task).
 - Observations: ``rgb`` (N, H, W, 3) uint8.
 """
 
@@ -34,6 +37,16 @@ class ExploreEnv(NavEnv):
     DEFAULT_EPISODES = "random"
     HAS_GOAL = False
     SUPPORTED_REWARD_MODES = ("dense", "none")
+
+    def __init__(self, *args, stop_ends_episode: bool = False, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.stop_ends_episode = bool(stop_ends_episode)
+
+    def evaluate(self) -> dict:
+        info = super().evaluate()
+        if self.stop_ends_episode:
+            info["fail"] = self.called_stop.clone()
+        return info
 
     @classmethod
     def sample_goal(cls, house, grid, rng):

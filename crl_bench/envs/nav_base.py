@@ -173,6 +173,8 @@ class NavEnv(BaseEnv):
         self.episodes_per_house = episodes_per_house
         self.min_steps_per_house = min_steps_per_house
         self.slack_reward = self.SLACK_REWARD if slack_reward is None else float(slack_reward)
+        self.stop_ends_episode = self.HAS_GOAL
+        """STOP freezes the agent and ends the episode (every goal task; ``CRL-Explore-v0`` by option)."""
         if not math.isfinite(self.slack_reward):
             raise ValueError(f"slack_reward must be a finite number, got {slack_reward!r}")
         self._resets_in_house = 0
@@ -225,6 +227,7 @@ class NavEnv(BaseEnv):
         self.start_distance = torch.ones(n, device=dev)
         self.path_length = torch.zeros(n, device=dev)
         self.called_stop = torch.zeros(n, dtype=torch.bool, device=dev)
+        self.last_collision = torch.zeros(n, dtype=torch.bool, device=dev)
         self.prev_distance = torch.zeros(n, device=dev)
         self.current_episodes = [None] * n
         tiles = int(np.ceil(max(hmax, wmax) * self.grid_res / 0.1)) + 2
@@ -352,6 +355,7 @@ class NavEnv(BaseEnv):
         self.agent_pitch[t] = 0.0
         self.path_length[t] = 0.0
         self.called_stop[t] = False
+        self.last_collision[t] = False
         self.visited[t] = False
         for i, ep in zip(idx, eps):
             self.current_episodes[i] = ep
@@ -443,7 +447,7 @@ class NavEnv(BaseEnv):
         self.agent_heading = torch.where(turn != 0, wrapped, self.agent_heading)  # no drift when not turning
         lim = np.deg2rad(cfg.max_tilt)
         self.agent_pitch = torch.clamp(self.agent_pitch + self._tilt_table[a] * live, -lim, lim)
-        if self.HAS_GOAL:
+        if self.stop_ends_episode:
             self.called_stop |= (a == STOP)
         self.last_collision = fwd & ~ok
         self._mark_visited()
@@ -541,7 +545,10 @@ class NavEnv(BaseEnv):
         self._update_camera()
 
     def evaluate(self) -> dict:
-        info = {"tiles_visited": self.visited.flatten(1).sum(dim=1)}
+        lim = np.deg2rad(self.agent_cfg.max_tilt) - 1e-4
+        info = {"tiles_visited": self.visited.flatten(1).sum(dim=1),
+                "blocked": self.last_collision.clone(),  # the last MOVE_FORWARD hit a wall or object
+                "pitch_at_limit": self.agent_pitch.abs() >= lim}
         if not self.HAS_GOAL:
             return info
         d = self._distance_to_goal()

@@ -74,10 +74,24 @@ class Method:
     def load_extra_state(self, state: dict) -> None:
         """Restore :meth:`extra_state`."""
 
-    def _sample(self, frames: torch.Tensor, n: int) -> torch.Tensor:
+    def batch_sampler(self, frames: torch.Tensor, n: int):
+        """A function drawing one training batch (float (B, 3, H, W) on the device) from a rollout's
+        frames (..., H, W, 3) per call, as ``cfg.rep_sampling`` says: ``disjoint`` batches of a
+        shuffled rollout (a new shuffle when too few frames are left), or draws with replacement."""
         flat = frames.reshape(-1, *frames.shape[-3:])
-        idx = torch.randint(0, flat.shape[0], (min(n, flat.shape[0]),), generator=self.generator)
-        return to_float_chw(flat[idx].to(self.device))
+        n = min(n, flat.shape[0])
+        order: list[torch.Tensor] = []
+
+        def draw() -> torch.Tensor:
+            if getattr(self.cfg, "rep_sampling", "replacement") == "replacement":
+                idx = torch.randint(0, flat.shape[0], (n,), generator=self.generator)
+            else:
+                if not order or len(order[0]) < n:
+                    order[:] = [torch.randperm(flat.shape[0], generator=self.generator)]
+                idx, order[0] = order[0][:n], order[0][n:]
+            return to_float_chw(flat[idx].to(self.device))
+
+        return draw
 
 
 def fit_steps(optimizer: torch.optim.Optimizer, loss_fn, steps: int, after_step=None) -> float:
@@ -136,5 +150,5 @@ class SimCLRLearner(nn.Module):
     def fit(self, method: Method, frames: torch.Tensor) -> float:
         """``rep_updates`` InfoNCE steps on batches drawn from ``frames``; mean loss."""
         self.train()
-        return fit_steps(self.optimizer, lambda: self.loss(method._sample(frames, self.cfg.rep_batch_size)),
-                         self.cfg.rep_updates)
+        draw = method.batch_sampler(frames, self.cfg.rep_batch_size)
+        return fit_steps(self.optimizer, lambda: self.loss(draw()), self.cfg.rep_updates)

@@ -86,9 +86,8 @@ class Counts(Method):
         return count_bonus(self.visit(self.hash_codes(x)), self.cfg.counts_beta)
 
     def update(self, frames, dones):
-        hash_loss = fit_steps(
-            self.hash_opt, lambda: self.hash_model.loss(self._small(self._sample(frames, self.cfg.rep_batch_size))),
-            self.cfg.rep_updates)
+        draw = self.batch_sampler(frames, self.cfg.rep_batch_size)
+        hash_loss = fit_steps(self.hash_opt, lambda: self.hash_model.loss(self._small(draw())), self.cfg.rep_updates)
         return {"contrastive_loss": self.simclr.fit(self, frames),
                 "hash_loss": hash_loss, "distinct_codes": float(len(self.table))}
 

@@ -63,9 +63,8 @@ class RND(Method):
         return err
 
     def update(self, frames, dones):
-        loss = fit_steps(self.optimizer,
-                         lambda: self.prediction_error(self._sample(frames, self.cfg.rep_batch_size)).mean(),
-                         self.cfg.rep_updates)
+        draw = self.batch_sampler(frames, self.cfg.rep_batch_size)
+        loss = fit_steps(self.optimizer, lambda: self.prediction_error(draw()).mean(), self.cfg.rep_updates)
         return {"rnd_loss": loss}
 
     def export_encoder(self):

@@ -353,6 +353,58 @@ class DiscountedReturnNormalizer:
         self.eps = float(state["eps"])
 
 
+class IntrinsicRewardScaler:
+    """Scale a rollout's raw intrinsic rewards ``(T, N)`` by one of three running statistics.
+
+    ``stat`` (:attr:`crl_bench.profiles.PretrainConfig.reward_norm_stat`):
+
+    - ``return_std``: :class:`DiscountedReturnNormalizer` step by step, ``r / std(R)`` with every
+      step's discounted return ``R_t`` a sample (the paper via Burda et al.);
+    - ``reward_std``: ``r / std(r)`` over all raw rewards seen (the paper's words taken literally);
+    - ``rollout_return_var``: ``r / var(R)``, the variance of the discounted return with one sample
+      per env per rollout, the return at the rollout's last step (the authors' code).
+
+    The running statistics include the rollout being scaled.
+    """
+
+    def __init__(self, num_envs: int, gamma: float = 0.99, stat: str = "return_std", eps: float = 1e-8):
+        if stat not in ("return_std", "reward_std", "rollout_return_var"):
+            raise ValueError(f"unknown reward normalisation {stat!r}; valid: return_std, reward_std, "
+                             "rollout_return_var")
+        self.stat, self.eps = stat, float(eps)
+        self.returns = DiscountedReturnNormalizer(num_envs, gamma=gamma, eps=eps)
+        self.filter = RewardForwardFilter(num_envs, gamma)
+        self.rms = RunningMeanStd(())
+
+    def __call__(self, raw: torch.Tensor, dones: torch.Tensor) -> torch.Tensor:
+        """Scaled rewards, shape, dtype and device of ``raw`` ``(T, N)``; ``dones`` ``(T, N)``."""
+        if self.stat == "return_std":
+            return torch.stack([self.returns(raw[t], dones[t]) for t in range(raw.shape[0])])
+        if self.stat == "reward_std":
+            self.rms.update(raw.reshape(-1).double().cpu())
+            scale = torch.sqrt(self.rms.var + self.eps)
+        else:
+            last = None
+            for t in range(raw.shape[0]):
+                last = self.filter.update(raw[t].cpu(), dones[t].cpu())
+            self.rms.update(last)
+            scale = self.rms.var + self.eps
+        return raw / scale.to(device=raw.device, dtype=raw.dtype)
+
+    def state_dict(self) -> dict:
+        """Tensors and scalars only."""
+        return {"returns": self.returns.state_dict(), "filter": self.filter.state_dict(), "rms": self.rms.state_dict()}
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore from :meth:`state_dict` (or from a checkpoint of :class:`DiscountedReturnNormalizer`)."""
+        if "returns" not in state:  # written before the scaler had other statistics
+            self.returns.load_state_dict(state)
+            return
+        self.returns.load_state_dict(state["returns"])
+        self.filter.load_state_dict(state["filter"])
+        self.rms.load_state_dict(state["rms"])
+
+
 def info_nce(z1: torch.Tensor, z2: torch.Tensor, temperature: float = 0.07) -> torch.Tensor:
     """NT-Xent (SimCLR) loss over ``2B`` views; ``z1[i]`` and ``z2[i]`` are the positive pair.
 

@@ -27,12 +27,14 @@ from torch import nn
 from tqdm import tqdm
 
 from crl_bench.checkpoint import CheckpointError, load_state, save_state
+from crl_bench.diagnostics import RolloutDiagnostics, heldout_frames, pixel_diversity, reward_profile, simclr_model
+from crl_bench.envs.nav_base import ACTION_NAMES
 from crl_bench.envs.vector import BatchedEnv
 from crl_bench.methods.base import Method
 from crl_bench.models.policy import ActorCritic
 from crl_bench.profiles import PretrainConfig
 from crl_bench.rl import distributed
-from crl_bench.rl.ppo_math import DiscountedReturnNormalizer, ppo_losses
+from crl_bench.rl.ppo_math import IntrinsicRewardScaler, ppo_losses
 from crl_bench.rl.storage import RolloutStorage, obs_spec_from_batch
 
 CHECKPOINT = "checkpoint/state.safetensors"
@@ -73,7 +75,10 @@ class PPOTrainer:
         self.num_updates = math.ceil(cfg.total_frames / self.frames_per_update)
         self.optimizer = (torch.optim.Adam([p for p in policy.parameters() if p.requires_grad], lr=cfg.lr,
                                            eps=cfg.adam_eps) if policy is not None else None)
-        self.reward_norm = DiscountedReturnNormalizer(self.num_envs, gamma=cfg.gamma)
+        self.reward_norm = IntrinsicRewardScaler(self.num_envs, gamma=cfg.gamma,
+                                                 stat=getattr(cfg, "reward_norm_stat", "return_std"))
+        self.diagnostics = bool(getattr(cfg, "diagnostics", False)) and intrinsic and method is not None
+        self._heldout: torch.Tensor | None = None
         self.generator = torch.Generator().manual_seed(distributed.worker_seed(cfg.seed))
         if policy is not None:
             distributed.broadcast_module(policy)
@@ -106,6 +111,8 @@ class PPOTrainer:
             t0 = time.perf_counter()
             episodes, reward_mean, timing = self.collect(storage)
             t1 = time.perf_counter()
+            if self.diagnostics:
+                timing.update(self._reward_diagnostics(storage, reward_mean))
             logs = self.update_policy(storage) if self.policy is not None else {}
             if self.method is not None:
                 logs.update(self.method.update(storage.obs["rgb"], storage.dones))
@@ -133,36 +140,42 @@ class PPOTrainer:
     # ------------------------------------------------------------------ rollout
     @torch.no_grad()
     def collect(self, storage: RolloutStorage) -> tuple[dict, float, dict]:
-        """Fill ``storage`` with one rollout; return finished-episode means, mean reward, timings."""
+        """Fill ``storage`` with one rollout; return finished-episode means, mean reward, timings
+        (and, with ``cfg.diagnostics``, the rollout's action and frame diagnostics)."""
         finished: dict[str, list[float]] = {}
         rewards = []
         t_env = t_reward = 0.0
         render0 = self._render_seconds()
         intrinsic = self.intrinsic and self.method is not None and self.policy is not None
         per_rollout = intrinsic and self.method.reward_per_frame
+        raw_steps: list[torch.Tensor] = []  # per-step raw intrinsic rewards, scaled after the rollout
         finals: list[tuple[int, torch.Tensor, torch.Tensor]] = []  # (step, done mask, final frames)
+        diag = RolloutDiagnostics(ACTION_NAMES) if self.diagnostics else None
         for step in range(self.cfg.rollout_steps):
             obs, state, prev_actions, starts = storage.step_inputs()
             if self.policy is not None:
                 actions, log_probs, values, new_state = self.policy.act(obs, state, prev_actions, starts)
             else:
-                actions = torch.randint(0, self.envs.single_action_space.n, (self.num_envs,), generator=self.generator)
+                actions = self._random_actions()
                 log_probs = values = torch.zeros(self.num_envs)
                 new_state = state
             t = time.perf_counter()
             next_obs, env_reward, term, trunc, info = self.envs.step(actions.cpu())
             t_env += time.perf_counter() - t
             done = info["done_mask"]
+            if diag is not None or (intrinsic and not per_rollout):
+                arrived = (torch.where(done[:, None, None, None], info["final_obs"]["rgb"], next_obs["rgb"])
+                           if bool(done.any()) else next_obs["rgb"])
+            if diag is not None:
+                diag.step(actions, obs["rgb"], arrived, info, done)
             t = time.perf_counter()
             if per_rollout:  # computed after the rollout (see _rollout_rewards)
                 reward = torch.zeros(self.num_envs)
                 if bool(done.any()):
                     finals.append((step, done.clone(), info["final_obs"]["rgb"][done].clone()))
-            elif intrinsic:
-                arrived = torch.where(done[:, None, None, None], info["final_obs"]["rgb"], next_obs["rgb"])
-                raw = self.method.intrinsic_reward(arrived, done).float().cpu()
-                reward = self.reward_norm(raw, done) if self.cfg.reward_norm else raw
-                rewards.append(float(raw.mean()))
+            elif intrinsic:  # per step (e.g. counts count visits as they happen); scaled after the rollout
+                raw_steps.append(self.method.intrinsic_reward(arrived, done).float().cpu())
+                reward = torch.zeros(self.num_envs)
             else:
                 reward = env_reward
                 rewards.append(float(env_reward.mean()))
@@ -177,32 +190,73 @@ class PPOTrainer:
             for k, v in info["episode"].items():
                 if bool(done.any()):
                     finished.setdefault(k, []).extend(v[done].float().tolist())
-        if per_rollout:
+        if intrinsic:
             t = time.perf_counter()
-            rewards = self._rollout_rewards(storage, finals)
+            raw = self._rollout_raw_rewards(storage, finals) if per_rollout else torch.stack(raw_steps)
+            self._write_rewards(storage, raw)
+            rewards = raw.mean(dim=1).tolist()
             t_reward += time.perf_counter() - t
         means = {k: sum(v) / len(v) for k, v in finished.items() if v}
         render = self._render_seconds() - render0
-        return means, sum(rewards) / len(rewards), {"env_s": t_env, "render_s": render,
-                                                    "simulate_s": max(0.0, t_env - render), "reward_s": t_reward}
+        out = {"env_s": t_env, "render_s": render, "simulate_s": max(0.0, t_env - render), "reward_s": t_reward}
+        if diag is not None:
+            out.update(diag.summary())
+        return means, sum(rewards) / len(rewards), out
+
+    def _arrived_frames(self, storage: RolloutStorage, finals: list) -> torch.Tensor:
+        """(T, N, H, W, 3): the frame each step arrived at (an episode's final frame where it ended)."""
+        frames = storage.arrived_obs["rgb"].clone()
+        for step, done, final in finals:
+            frames[step][done.to(frames.device)] = final.to(frames.device)
+        return frames
 
     @torch.no_grad()
-    def _rollout_rewards(self, storage: RolloutStorage, finals: list) -> list[float]:
-        """The intrinsic rewards of a whole rollout in chunks of frames, normalised step by step
-        (the same order as per-step rewards); writes ``storage.rewards``; per-step raw means."""
-        frames = storage.arrived_obs["rgb"].clone()  # the frame each step arrived at ...
-        for step, done, final in finals:  # ... which, where an episode ended, is its final frame
-            frames[step][done.to(frames.device)] = final.to(frames.device)
+    def _rollout_raw_rewards(self, storage: RolloutStorage, finals: list) -> torch.Tensor:
+        """The raw intrinsic rewards (T, N) of a whole rollout, in chunks of frames."""
+        frames = self._arrived_frames(storage, finals)
+        self._last_arrived = frames
         steps, n = frames.shape[:2]
         flat, dones = frames.reshape(steps * n, *frames.shape[2:]), storage.dones.reshape(-1)
         chunk = max(n, 4 * self.cfg.rep_batch_size)
-        raw = torch.cat([self.method.intrinsic_reward(flat[i: i + chunk], dones[i: i + chunk]).float().cpu()
-                         for i in range(0, len(flat), chunk)]).reshape(steps, n)
-        for step in range(steps):
-            d = storage.dones[step].cpu()
-            r = self.reward_norm(raw[step], d) if self.cfg.reward_norm else raw[step]
-            storage.rewards[step] = r.to(storage.rewards.device)
-        return raw.mean(dim=1).tolist()
+        return torch.cat([self.method.intrinsic_reward(flat[i: i + chunk], dones[i: i + chunk]).float().cpu()
+                          for i in range(0, len(flat), chunk)]).reshape(steps, n)
+
+    def _write_rewards(self, storage: RolloutStorage, raw: torch.Tensor) -> None:
+        """Scale raw intrinsic rewards (T, N) (``cfg.reward_norm``) into ``storage.rewards``; with
+        ``cfg.reward_shuffle`` (an ablation control) permute them over the rollout first."""
+        r = self.reward_norm(raw, storage.dones.cpu()) if self.cfg.reward_norm else raw
+        if getattr(self.cfg, "reward_shuffle", False):
+            r = r.reshape(-1)[torch.randperm(r.numel(), generator=self.generator)].reshape(r.shape)
+        storage.rewards[:] = r.to(storage.rewards.device, storage.rewards.dtype).reshape(storage.rewards.shape)
+
+    @torch.no_grad()
+    def _reward_diagnostics(self, storage: RolloutStorage, reward_mean: float) -> dict[str, float]:
+        """CRL-reward and diversity columns of the diagnostics (see :mod:`crl_bench.diagnostics`)."""
+        frames = getattr(self, "_last_arrived", None)
+        if frames is None:
+            frames = storage.arrived_obs["rgb"]
+        self._last_arrived = None
+        out = {"pixel_diversity": pixel_diversity(frames, seed=self.update_idx)}
+        model = simclr_model(self.method)
+        if model is None:
+            return out
+        if self.method.name == "crl":
+            out["crl_reward_rollout"] = reward_mean  # the reward the policy was paid
+        else:
+            out["crl_reward_rollout"] = reward_profile(model, frames.reshape(-1, *frames.shape[-3:]), draws=1)["mean"]
+        if self._heldout is None:
+            self._heldout = heldout_frames(self.run_dir, self.cfg.image_size)
+        prof = reward_profile(model, self._heldout)
+        out.update(crl_reward_heldout=prof["mean"], crl_reward_aug_std=prof["aug_std"],
+                   crl_reward_frame_std=prof["frame_std"])
+        return out
+
+    def _random_actions(self) -> torch.Tensor:
+        """Uniform random actions (N,); without STOP where STOP would end an exploration episode
+        (``cfg.stop_ends_episode``), so a random walker's episodes keep their full length and its
+        tiles per episode compare with a learnt policy's at equal length."""
+        low = 1 if getattr(self.cfg, "stop_ends_episode", False) and self.envs.task == "explore" else 0
+        return torch.randint(low, self.envs.single_action_space.n, (self.num_envs,), generator=self.generator)
 
     def _render_seconds(self) -> float:
         fn = getattr(self.envs, "render_seconds", None)
@@ -212,7 +266,7 @@ class PPOTrainer:
         """Random-agent steps whose frames initialise a method's observation statistics (RND)."""
         frames = [obs["rgb"]]
         for _ in range(self.cfg.rnd_init_steps):
-            actions = torch.randint(0, self.envs.single_action_space.n, (self.num_envs,), generator=self.generator)
+            actions = self._random_actions()
             obs, _, _, _, _ = self.envs.step(actions)
             frames.append(obs["rgb"])
         self.method.observe_warmup(torch.stack(frames))
