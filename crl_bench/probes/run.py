@@ -1,0 +1,149 @@
+"""``crl-bench probe``: probe encoder checkpoints and a random-init floor, write the tables and grids.
+
+An encoder argument is a directory in the common checkpoint format (``encoder.safetensors`` +
+``manifest.json``, :mod:`crl_bench.checkpoint`) or a run directory holding one under ``encoder/``
+(pretraining runs; the ``pointnav`` method's policy encoder is exported the same way). Rows are
+the manifests' ``method`` (seed: ``config.seed``); ``random-init`` rows are frozen encoders of
+the same architecture and input size, freshly initialised with seeds 0, 1, ...
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import torch
+
+from crl_bench.checkpoint import MANIFEST_FILE, load_encoder
+from crl_bench.models.encoders import make_encoder
+from crl_bench.probes.data import ProbeDataConfig, build_probe_data, load_probe_data
+from crl_bench.probes.grids import neighbour_grid
+from crl_bench.probes.imagefolder import load_image_folder
+from crl_bench.probes.linear import LinearProbeConfig
+from crl_bench.probes.report import FLOOR, ProbeRow, bootstrap_gaps, markdown_table, write_report
+from crl_bench.probes.tasks import chance_levels, probe_all
+
+__all__ = ["ProbeError", "describe_data", "random_init_encoder", "resolve_encoder_dir", "run_probe"]
+
+
+class ProbeError(ValueError):
+    """Bad input to ``crl-bench probe`` (no encoders, an encoder the data does not fit)."""
+
+
+def resolve_encoder_dir(path: str | Path) -> Path:
+    """The checkpoint directory of ``path`` (itself, or ``path/encoder``)."""
+    path = Path(path)
+    for cand in (path, path / "encoder"):
+        if (cand / MANIFEST_FILE).is_file():
+            return cand
+    raise ProbeError(f"{path} is not an encoder checkpoint (no {MANIFEST_FILE} in it or in {path / 'encoder'})")
+
+
+def random_init_encoder(architecture: str, input_size: int, seed: int):
+    """A frozen (eval-mode) freshly initialised encoder, from ``seed`` (the global RNG is left alone)."""
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
+        return make_encoder(architecture, input_size).eval()
+
+
+def _load_all(encoders: list[Path], random_init_seeds: int) -> list[tuple[str, int, str, object]]:
+    """(method, seed, source, encoder) of every row; random-init rows per (architecture, size)."""
+    if not encoders and random_init_seeds < 1:
+        raise ProbeError("nothing to probe: give --encoders DIR [DIR ...] and/or random-init seeds")
+    out = []
+    for p in encoders:
+        d = resolve_encoder_dir(p)
+        enc, manifest = load_encoder(d)
+        seed = manifest.get("config", {}).get("seed", 0)
+        out.append((manifest["method"], int(seed) if isinstance(seed, int) else 0, str(d), enc))
+    kinds = sorted({(e.architecture, int(e.in_size)) for *_, e in out}) or [("small_cnn", 64)]
+    for arch, size in kinds:
+        name = FLOOR if len(kinds) == 1 else f"{FLOOR} ({arch}, {size} px)"
+        out += [(name, s, f"{arch} random init, seed {s}", random_init_encoder(arch, size, s))
+                for s in range(random_init_seeds)]
+    if len(kinds) > 1:  # tell methods of different architectures apart too
+        out = [(m if m.startswith(FLOOR) else f"{m} ({e.architecture}, {e.in_size} px)", s, src, e)
+               for m, s, src, e in out]
+    return out
+
+
+def run_probe(encoders: list[str | Path], out: str | Path, data_dir: str | Path, image_folder: str | Path | None = None,
+              random_init_seeds: int = 3, seed: int = 0, n_boot: int = 1000, grids: bool = True,
+              data_config: ProbeDataConfig | None = None) -> dict:
+    """Probe every encoder (plus the random-init floor) on every task; write tables and grids.
+
+    Args:
+        encoders: checkpoint directories (or run directories with ``encoder/``).
+        out: output directory: ``probe_results.{md,csv,json}``, ``nn_grids/*.png``.
+        data_dir: probe data directory; built here (with ``data_config`` or the defaults at the
+            encoders' input size) when it holds none.
+        image_folder: optional folder of class subfolders of photos (an extra ``images`` task).
+        random_init_seeds: random-init encoders per architecture (0: no floor).
+        seed: seed of the linear probes, the image-folder split, the grids' queries and the bootstrap.
+        n_boot: bootstrap replicates of the gap intervals.
+        grids: write nearest-neighbour grids.
+        data_config: settings for building missing data.
+
+    Returns:
+        ``{"markdown", "paths", "rows"}``.
+
+    Raises:
+        ProbeError: nothing to probe, or an encoder whose input size differs from the data's frames.
+        ProbeDataError, ImageFolderError, CheckpointError: bad data, folder or checkpoint.
+    """
+    t0 = time.perf_counter()
+    out, data_dir = Path(out), Path(data_dir)
+    rows_in = _load_all([Path(p) for p in encoders], random_init_seeds)
+    folder = load_image_folder(image_folder, seed) if image_folder is not None else None
+    if not (data_dir / "manifest.json").is_file():
+        size = int(rows_in[0][3].in_size)
+        cfg = data_config or ProbeDataConfig(image_size=size)
+        print(f"building probe data in {data_dir} ({size} px) ...", flush=True)
+        build_probe_data(data_dir, cfg)
+    manifest, sets = load_probe_data(data_dir)
+    size = int(manifest["settings"]["image_size"])
+    for method, _, src, enc in rows_in:
+        if int(enc.in_size) != size:
+            raise ProbeError(f"encoder {src} ({method}) takes {enc.in_size} px input but the probe data in {data_dir} "
+                             f"has {size} px frames; build matching data with "
+                             f"`crl-bench probe-data --image-size {enc.in_size} --out DIR` and pass --data-dir DIR")
+    folder_frames = {}
+    cfg = LinearProbeConfig(seed=seed)
+    rows = []
+    for method, s, src, enc in rows_in:
+        fr = None
+        if folder is not None:
+            folder_frames.setdefault(enc.in_size, folder.frames(int(enc.in_size)))
+            fr = (folder, folder_frames[enc.in_size])
+        results, timings, feats = probe_all(enc, sets, fr, cfg)
+        rows.append(ProbeRow(method, s, src, enc.architecture, results, timings))
+        if grids:
+            tag = "".join(c if c.isalnum() or c in "-_" else "_" for c in f"{method}-s{s}")
+            neighbour_grid(feats["room"], sets["room"], out / "nn_grids" / f"{tag}.png",
+                           title=f"{method} seed {s}: nearest val-house frames", seed=seed)
+        print(f"probed {method} seed {s} ({src}): features {timings['features']:.1f} s, "
+              f"probes {timings['probes']:.1f} s", flush=True)
+    gaps = bootstrap_gaps(rows, n_boot=n_boot, seed=seed)
+    chance = chance_levels(sets)
+    extra = {"data": {"dir": str(data_dir), "code_version": manifest.get("code_version"),
+                      "settings": manifest["settings"], "label_counts": manifest["label_counts"]},
+             "image_folder": None if folder is None else {"root": str(folder.root), "classes": folder.classes,
+                                                          "images": len(folder.paths),
+                                                          "test_images": int((folder.part == 2).sum())},
+             "probe": {"lr": cfg.lr, "batch_size": cfg.batch_size, "max_epochs": cfg.max_epochs,
+                       "patience": cfg.patience, "seed": seed, "n_boot": n_boot},
+             "seconds": round(time.perf_counter() - t0, 1)}
+    paths = write_report(out, rows, gaps, chance, extra)
+    return {"markdown": markdown_table(rows, gaps, chance), "paths": paths, "rows": rows}
+
+
+def describe_data(data_dir: str | Path) -> str:
+    """A short summary of a probe data directory (frames and label counts per part)."""
+    manifest, sets = load_probe_data(data_dir)
+    lines = [f"probe data {data_dir} ({manifest['settings']['image_size']} px, code {manifest['code_version']})"]
+    for name, s in sets.items():
+        parts = {p: int((s["part"] == k).sum()) for k, p in enumerate(manifest["parts"])}
+        lines.append(f"  {name}: {len(s['frames'])} frames " + json.dumps({k: v for k, v in parts.items() if v}))
+    return "\n".join(lines)
+

@@ -1,0 +1,141 @@
+"""The probe tasks of one frozen encoder: features once per frame set, then every probe.
+
+Tasks (primary metric first, the one the report's confidence intervals are about):
+
+* ``room_type`` - 7-way room type of the camera's room (``room`` set): balanced accuracy, top-1,
+  top-5, k-NN accuracy and balanced accuracy;
+* ``objects`` - which of 17 categories are visible (``room`` set, multi-label): mAP over the
+  categories with positives and negatives in the test part, k-NN mAP;
+* ``free_space`` - free distance ahead in 5 bins (``free`` set): balanced accuracy, top-1, k-NN
+  balanced accuracy;
+* ``same_place`` - retrieval among the frames of the same test house (``place`` set): Recall@1
+  on cosine similarity of the features (no training);
+* ``images`` - a user's image folder (optional): top-1, top-5, balanced accuracy, k-NN accuracy.
+
+Each result keeps, besides its metrics, what is needed to recompute the primary metric on a
+resample of the test items (:class:`TaskResult`), for the bootstrap of :mod:`crl_bench.probes.report`.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from crl_bench.probes import labels as L
+from crl_bench.probes import metrics as M
+from crl_bench.probes.linear import LinearProbeConfig, extract_features, fit_linear, knn_scores, place_hits
+
+__all__ = ["PRIMARY", "TaskResult", "chance_levels", "probe_all"]
+
+PRIMARY = {"room_type": "balanced_accuracy", "objects": "map", "free_space": "balanced_accuracy",
+           "same_place": "recall_at_1", "images": "top1"}
+"""The primary metric of each task."""
+
+
+@dataclass
+class TaskResult:
+    """Metrics of one task and the test items' predictions (``kind``: ``class``, ``multilabel``, ``hits``)."""
+
+    metrics: dict[str, float]
+    kind: str
+    pred: np.ndarray
+    target: np.ndarray | None = None
+    info: dict = field(default_factory=dict)
+
+    def primary(self, task: str, idx=None) -> float:
+        """The task's primary metric on the test items ``idx`` (all when None)."""
+        if self.kind == "hits":
+            return M.recall_at_1(self.pred, idx)
+        if self.kind == "multilabel":
+            return M.mean_average_precision(self.pred, self.target, idx, columns=self.info["columns"])
+        if PRIMARY[task] == "top1":
+            p, t = (self.pred, self.target) if idx is None else (self.pred[idx], self.target[idx])
+            return float((p == t).mean())
+        return M.balanced_accuracy(self.pred, self.target, idx)
+
+    @property
+    def n_items(self) -> int:
+        return len(self.pred)
+
+
+def _parts(a: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    return (np.nonzero(a["part"] == k)[0] for k in range(3))
+
+
+def _classify(feats, y, parts, n_classes: int, cfg: LinearProbeConfig, top5: bool = True) -> TaskResult:
+    fit, stop, test = parts
+    scores, info = fit_linear(feats[fit], y[fit], feats[stop], y[stop], feats[test], n_classes, cfg=cfg)
+    bank = np.concatenate([fit, stop])
+    knn = knn_scores(feats[bank], y[bank], feats[test], n_classes)
+    yt = y[test]
+    pred, kpred = scores.argmax(axis=1), knn.argmax(axis=1)
+    m = {"balanced_accuracy": M.balanced_accuracy(pred, yt), "top1": M.top_k_accuracy(scores, yt, 1)}
+    if top5:
+        m["top5"] = M.top_k_accuracy(scores, yt, 5)
+    m["knn_accuracy"] = float((kpred == yt).mean())
+    m["knn_balanced_accuracy"] = M.balanced_accuracy(kpred, yt)
+    return TaskResult(m, "class", pred, yt, info)
+
+
+def _objects(feats, a, parts, cfg: LinearProbeConfig) -> TaskResult:
+    fit, stop, test = parts
+    y = a["objects"].astype(bool)
+    cols = np.nonzero(y[test].any(0) & ~y[test].all(0) & y[fit].any(0) & ~y[fit].all(0))[0]
+    scores, info = fit_linear(feats[fit], y[fit], feats[stop], y[stop], feats[test], y.shape[1], multilabel=True,
+                              cfg=cfg)
+    bank = np.concatenate([fit, stop])
+    knn = knn_scores(feats[bank], y[bank], feats[test], y.shape[1], multilabel=True)
+    ap = M.average_precision(scores[:, cols], y[test][:, cols])
+    info = {**info, "columns": cols, "ap": {L.CATEGORIES[c]: round(float(v), 4) for c, v in zip(cols, ap)}}
+    m = {"map": M.mean_average_precision(scores, y[test], columns=cols),
+         "knn_map": M.mean_average_precision(knn, y[test], columns=cols)}
+    return TaskResult(m, "multilabel", scores, y[test], info)
+
+
+def chance_levels(sets: dict[str, dict[str, np.ndarray]]) -> dict[str, float]:
+    """What a predictor without information scores on each task's primary metric (mAP: the mean
+    positive rate over the evaluated categories; Recall@1: the mean of 1 / gallery size)."""
+    room, free, place = sets["room"], sets["free"], sets["place"]
+    test = room["part"] == 2
+    y = room["objects"][test].astype(bool)
+    cols = y.any(0) & ~y.all(0)
+    q = np.nonzero(place["role"] == 0)[0]
+    gallery = [int(((place["house"] == place["house"][i]) & (place["role"] > 0)).sum()) for i in q]
+    return {"room_type": 1.0 / len(np.unique(room["room_type"][test])),
+            "objects": float(y[:, cols].mean()) if cols.any() else float("nan"),
+            "free_space": 1.0 / len(np.unique(free["free_bin"][free["part"] == 2])),
+            "same_place": float(np.mean([1.0 / g for g in gallery])) if gallery else float("nan")}
+
+
+def probe_all(encoder, sets: dict[str, dict[str, np.ndarray]], folder=None,
+              cfg: LinearProbeConfig | None = None) -> tuple[dict[str, TaskResult], dict, dict]:
+    """Run every probe task on one encoder.
+
+    Args:
+        encoder: a frozen :class:`crl_bench.models.encoders.Encoder` (eval mode).
+        sets: the probe data (:func:`crl_bench.probes.data.load_probe_data`), frames at the encoder's size.
+        folder: optional ``(ImageFolderData, frames)`` of a user's image folder.
+        cfg: linear probe settings (default :class:`~crl_bench.probes.linear.LinearProbeConfig`).
+
+    Returns:
+        ({task: TaskResult}, timings in seconds (``features``, ``probes``), {set: features (N, D)}).
+    """
+    cfg = cfg or LinearProbeConfig()
+    t0 = time.perf_counter()
+    feats = {name: extract_features(encoder, s["frames"]) for name, s in sets.items()}
+    folder_feats = extract_features(encoder, folder[1]) if folder is not None else None
+    t1 = time.perf_counter()
+    room, free, place = sets["room"], sets["free"], sets["place"]
+    out = {"room_type": _classify(feats["room"], room["room_type"].astype(np.int64), _parts(room),
+                                  len(L.ROOM_TYPES), cfg),
+           "objects": _objects(feats["room"], room, _parts(room), cfg),
+           "free_space": _classify(feats["free"], free["free_bin"].astype(np.int64), _parts(free),
+                                   len(L.FREE_SPACE_NAMES), cfg, top5=False)}
+    hits = place_hits(feats["place"], place["house"], place["role"], place["pair"])
+    out["same_place"] = TaskResult({"recall_at_1": M.recall_at_1(hits)}, "hits", hits)
+    if folder is not None:
+        data = folder[0]
+        out["images"] = _classify(folder_feats, data.labels, _parts({"part": data.part}), len(data.classes), cfg)
+    return out, {"features": round(t1 - t0, 3), "probes": round(time.perf_counter() - t1, 3)}, feats
