@@ -32,8 +32,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--image-size", type=int, default=64)
     p.add_argument("--val-houses", type=int, default=25)
     p.add_argument("--test-houses", type=int, default=50)
-    p.add_argument("--room-per-class", type=int, default=300)
-    p.add_argument("--free-per-bin", type=int, default=300)
+    p.add_argument("--room-per-class", type=int, default=500)
+    p.add_argument("--free-per-bin", type=int, default=400)
     p.add_argument("--anchors", type=int, default=12)
     p.add_argument("--json", type=Path, default=None, help="also write the results here")
     return p

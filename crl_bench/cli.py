@@ -268,7 +268,7 @@ def probe(encoders: list[Path] = [], out: Path = Path("runs/probe"),  # noqa: B0
 
 
 def probe_data(out: Path = Path("runs/probe_data"), image_size: int = 64, seed: int = 0, val_houses: int = 25,
-               test_houses: int = 50, room_per_class: int = 300, free_per_bin: int = 300, anchors: int = 12) -> int:
+               test_houses: int = 50, room_per_class: int = 500, free_per_bin: int = 400, anchors: int = 12) -> int:
     """Render the probe data sets (frames of held-out houses with simulator labels) into a directory.
 
     Args:

@@ -4,9 +4,11 @@ Three frame sets, each one ``.npz`` file (uint8 frames and integer/bool/float la
 with ``np.load(allow_pickle=False)``) plus one ``manifest.json`` (code version, settings, label
 counts):
 
-* ``room.npz`` - balanced over room types: for each room type present, ``room_per_class`` frames
-  per split, each from a house drawn uniformly among the houses with such a room, a room of that
-  type, a navigable cell of it (away from its walls) and a uniform heading;
+* ``room.npz`` - balanced over room types: for each room type present (the label space is the 7
+  types of :data:`crl_bench.scenes.furniture.ROOM_TYPES`, but no default val or test house has a
+  ``hallway``, so 6 occur and chance is 1/6), ``room_per_class`` frames per split, each from a
+  house drawn uniformly among the houses with such a room, a room of that type, a navigable cell
+  of it (away from its walls) and a uniform heading;
 * ``free.npz`` - balanced over the free-space-ahead bins (``free_per_bin`` per bin and split),
   by rejection sampling of uniform poses;
 * ``place.npz`` - same-place retrieval in test houses: per house ``anchors`` query poses, each with
@@ -66,9 +68,9 @@ class ProbeDataConfig:
     """``test`` houses (indices) the probes are reported on."""
     stop_fraction: float = 0.25
     """Fraction of the val houses held out for early stopping."""
-    room_per_class: int = 300
+    room_per_class: int = 500
     """Room-type frames per room type and split (val: split between fit and stop)."""
-    free_per_bin: int = 300
+    free_per_bin: int = 400
     """Free-space frames per bin and split."""
     anchors: int = 12
     """Same-place queries per test house."""
