@@ -28,8 +28,12 @@ GOAL_KEY = {"pointnav": "pointgoal_with_gps_compass", "objectnav": "objectgoal",
 
 
 def set_learner_threads() -> None:
-    """Torch threads for the learning process: the env workers and lavapipe get the other cores."""
-    if not torch.cuda.is_available():
+    """Torch threads for the learning process: the env workers and lavapipe get the other cores.
+    ``OMP_NUM_THREADS`` in the environment wins (e.g. 1 per run when two runs share two cores:
+    spinning OpenMP threads of two learners on two cores slowed both 4-10x)."""
+    if os.environ.get("OMP_NUM_THREADS"):
+        torch.set_num_threads(max(1, int(os.environ["OMP_NUM_THREADS"])))
+    elif not torch.cuda.is_available():
         torch.set_num_threads(max(1, min(2, (os.cpu_count() or 2))))
 
 

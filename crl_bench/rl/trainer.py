@@ -33,6 +33,7 @@ from crl_bench.envs.vector import BatchedEnv
 from crl_bench.methods.base import Method
 from crl_bench.models.policy import ActorCritic
 from crl_bench.profiles import PretrainConfig
+from crl_bench.registry import task_id
 from crl_bench.rl import distributed
 from crl_bench.rl.ppo_math import IntrinsicRewardScaler, ppo_losses
 from crl_bench.rl.storage import RolloutStorage, obs_spec_from_batch
@@ -255,7 +256,8 @@ class PPOTrainer:
         """Uniform random actions (N,); without STOP where STOP would end an exploration episode
         (``cfg.stop_ends_episode``), so a random walker's episodes keep their full length and its
         tiles per episode compare with a learnt policy's at equal length."""
-        low = 1 if getattr(self.cfg, "stop_ends_episode", False) and self.envs.task == "explore" else 0
+        explore = self.envs.task in ("explore", task_id("explore"))
+        low = 1 if explore and getattr(self.cfg, "stop_ends_episode", False) else 0
         return torch.randint(low, self.envs.single_action_space.n, (self.num_envs,), generator=self.generator)
 
     def _render_seconds(self) -> float:
