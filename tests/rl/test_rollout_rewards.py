@@ -23,15 +23,15 @@ class FinalFrameEnv(NoiseEnv):
         return obs, reward, term, trunc, info
 
 
-def _rewards(per_rollout: bool, tmp_path) -> torch.Tensor:
+def _rewards(per_rollout: bool, tmp_path, **overrides) -> torch.Tensor:
     torch.manual_seed(0)
-    cfg = get_profile("smoke", method="crl", num_envs=3, rollout_steps=10)
+    cfg = get_profile("smoke", method="crl", num_envs=3, rollout_steps=10, **overrides)
     method = method_class("crl")(cfg, torch.device("cpu"))
     method.reward_per_frame = per_rollout
     method.intrinsic_reward = lambda frames, dones: frames.float().mean(dim=(1, 2, 3)) / 255.0  # deterministic
     policy = ActorCritic(make_encoder("small_cnn", SIZE), None, hidden_size=16)
     envs = FinalFrameEnv(3)
-    trainer = PPOTrainer(cfg, envs, policy, method, tmp_path / str(per_rollout), intrinsic=True,
+    trainer = PPOTrainer(cfg, envs, policy, method, tmp_path / f"{per_rollout}{sorted(overrides)}", intrinsic=True,
                          device=torch.device("cpu"))
     obs = envs.reset(seed=0)
     storage = RolloutStorage(cfg.rollout_steps, 3, obs_spec_from_batch(obs), hidden_size=16)
@@ -44,3 +44,9 @@ def test_rollout_rewards_match_step_rewards(tmp_path):
     per_step, per_rollout = _rewards(False, tmp_path), _rewards(True, tmp_path)
     assert per_step.shape == (10, 3) and per_step.abs().sum() > 0
     assert torch.allclose(per_step, per_rollout, atol=1e-6)
+
+
+def test_shuffled_rewards_are_a_permutation_of_the_real_ones(tmp_path):
+    real, shuffled = _rewards(True, tmp_path), _rewards(True, tmp_path, reward_shuffle=True)
+    assert not torch.equal(real, shuffled)
+    assert torch.allclose(real.flatten().sort().values, shuffled.flatten().sort().values, atol=1e-6)
