@@ -170,16 +170,25 @@ def pretrain(method: str = "crl", profile: Literal["smoke", "small", "paper"] = 
     return 0
 
 
-def plot_pretrain(runs: list[Path], out: Path = Path("runs/exploration.png")) -> int:
+def plot_pretrain(runs: list[Path], out: Path = Path("runs/exploration.png"), diagnostics: bool = False) -> int:
     """Plot tiles explored per episode and the contrastive loss over pretraining, one line per run.
 
     Args:
         runs: pretraining run directories.
         out: PNG to write.
+        diagnostics: also write OUT_diagnostics.png (every diagnostic, a line per method: mean and
+            standard error over its runs) and OUT_summary.{md,json} (the last 20% of training).
     """
-    from crl_bench.plots import plot_exploration
+    from crl_bench.plots import exploration_summary, plot_diagnostics, plot_exploration
 
     print(f"wrote {plot_exploration(runs, out)}")
+    if diagnostics:
+        stem = out.with_suffix("")
+        print(f"wrote {plot_diagnostics(runs, stem.with_name(stem.name + '_diagnostics.png'))}")
+        text, numbers = exploration_summary(runs)
+        stem.with_name(stem.name + "_summary.md").write_text(text)
+        stem.with_name(stem.name + "_summary.json").write_text(json.dumps(numbers, indent=2))
+        print(text)
     return 0
 
 

@@ -62,3 +62,111 @@ def plot_exploration(run_dirs: list[Path], out: Path,
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     return save_figure(fig, out)
+
+
+def _by_method(run_dirs: list[Path]) -> dict[str, list[list[dict]]]:
+    groups: dict[str, list[list[dict]]] = {}
+    for d in run_dirs:
+        label, rows = read_metrics(d)
+        groups.setdefault(label, []).append(rows)
+    return groups
+
+
+def _mean_se(values: list[float]) -> tuple[float, float]:
+    n = len(values)
+    mean = sum(values) / n
+    se = (sum((v - mean) ** 2 for v in values) / (n - 1)) ** 0.5 / n ** 0.5 if n > 1 else float("nan")
+    return mean, se
+
+
+def _seed_curves(runs: list[list[dict]], key: str, bins: int = 40) -> tuple[list[float], list[float], list[float]]:
+    """Per-seed curves binned on frames (each bin: the mean of the seed's logged values in it),
+    then mean and standard error over the seeds that logged the bin."""
+    top = max(float(r["frames"]) for rows in runs for r in rows)
+    edges = [top * k / bins for k in range(bins + 1)]
+    xs, means, ses = [], [], []
+    for b in range(bins):
+        vals = []
+        for rows in runs:
+            xv = [y for x, y in zip(*_series(rows, key)) if edges[b] < x <= edges[b + 1]]
+            if xv:
+                vals.append(sum(xv) / len(xv))
+        if vals:
+            m, se = _mean_se(vals)
+            xs.append((edges[b] + edges[b + 1]) / 2)
+            means.append(m)
+            ses.append(0.0 if se != se else se)
+    return xs, means, ses
+
+
+DIAGNOSTIC_PANELS = (
+    ("episode_tiles_visited", "tiles explored per episode"),
+    ("contrastive_loss", "contrastive loss of collected data"),
+    (("crl_reward_rollout", "crl_reward_heldout"), "CRL reward: rollout (solid) vs held-out (dashed)"),
+    (("crl_reward_aug_std", "crl_reward_frame_std"), "reward std: augmentations (solid) vs frames (dashed)"),
+    ("same_frame", "share of steps with an unchanged frame"),
+    ("blocked_forward", "share of forward moves blocked"),
+    ("pitch_at_limit", "share of steps at the pitch limit"),
+    ("act_MOVE_FORWARD", "share of MOVE_FORWARD"),
+    ("pixel_diversity", "pixel diversity of the rollout"),
+)
+"""The panels of :func:`plot_diagnostics`: a metrics column, or (solid, dashed) columns, and a title."""
+
+
+def plot_diagnostics(run_dirs: list[Path], out: Path, panels=DIAGNOSTIC_PANELS) -> Path:
+    """One PNG of the pretraining diagnostics (:mod:`crl_bench.diagnostics`): a line per method,
+    the mean over its runs (seeds) with a band of one standard error."""
+    groups = _by_method(run_dirs)
+    cols = 3
+    rows_n = -(-len(panels) // cols)
+    fig, axes = plt.subplots(rows_n, cols, figsize=(4.6 * cols, 3.2 * rows_n), dpi=100, squeeze=False)
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for ax, (keys, title) in zip(axes.flat, panels):
+        keys = (keys,) if isinstance(keys, str) else keys
+        for c, (label, runs) in enumerate(groups.items()):
+            for k, style in zip(keys, ("-", "--")):
+                xs, m, se = _seed_curves(runs, k)
+                if not xs:
+                    continue
+                colour = colours[c % len(colours)]
+                ax.plot(xs, m, style, color=colour, lw=1.3, label=f"{label} (n={len(runs)})" if style == "-" else None)
+                ax.fill_between(xs, [a - b for a, b in zip(m, se)], [a + b for a, b in zip(m, se)],
+                                color=colour, alpha=0.2, lw=0)
+        ax.set_title(title, fontsize=9)
+        ax.set_xlabel("frames", fontsize=8)
+        ax.grid(alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
+    for ax in list(axes.flat)[len(panels):]:
+        ax.axis("off")
+    return save_figure(fig, out)
+
+
+SUMMARY_KEYS = ("episode_tiles_visited", "episode_length", "contrastive_loss", "crl_reward_rollout",
+                "crl_reward_heldout", "crl_reward_aug_std", "crl_reward_frame_std", "same_frame",
+                "blocked_forward", "pitch_at_limit", "act_STOP", "act_MOVE_FORWARD", "pixel_diversity")
+"""Columns :func:`exploration_summary` reports."""
+
+
+def exploration_summary(run_dirs: list[Path], last_fraction: float = 0.2) -> tuple[str, dict]:
+    """Per method, each :data:`SUMMARY_KEYS` column averaged over the last ``last_fraction`` of
+    training (the updates past ``(1 - last_fraction) * frames``), then mean (standard error) over
+    the method's runs (seeds). Returns (a Markdown table, the numbers as a dict)."""
+    out: dict[str, dict] = {}
+    for label, runs in _by_method(run_dirs).items():
+        per_key: dict[str, list[float]] = {}
+        for rows in runs:
+            top = max(float(r["frames"]) for r in rows)
+            for k in SUMMARY_KEYS:
+                xs, ys = _series(rows, k)
+                tail = [y for x, y in zip(xs, ys) if x > (1 - last_fraction) * top]
+                if tail:
+                    per_key.setdefault(k, []).append(sum(tail) / len(tail))
+        out[label] = {"runs": len(runs), **{k: dict(zip(("mean", "se"), _mean_se(v)), n=len(v))
+                                            for k, v in per_key.items()}}
+    keys = [k for k in SUMMARY_KEYS if any(k in v for v in out.values())]
+    lines = ["| method | runs | " + " | ".join(keys) + " |", "|---|---:|" + "---:|" * len(keys)]
+    for label, v in out.items():
+        cells = [f"{v[k]['mean']:.3f} ({v[k]['se']:.3f})" if k in v else "–" for k in keys]
+        lines.append(f"| {label} | {v['runs']} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n", out

@@ -32,3 +32,32 @@ def test_plot_exploration_writes_png(tmp_path):
 def test_not_a_run_dir(tmp_path):
     with pytest.raises(FileNotFoundError, match="run directory"):
         read_metrics(tmp_path)
+
+
+def _diag_run(path, method, seed_offset, n=10):
+    path.mkdir()
+    (path / "config.json").write_text(json.dumps({"method": method}))
+    keys = ["update", "frames", "episode_tiles_visited", "crl_reward_rollout", "crl_reward_heldout", "same_frame"]
+    with open(path / "metrics.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=keys)
+        w.writeheader()
+        for i in range(1, n + 1):
+            w.writerow({"update": i, "frames": 100 * i, "episode_tiles_visited": i + seed_offset,
+                        "crl_reward_rollout": 0.1, "crl_reward_heldout": 0.2, "same_frame": 0.5})
+
+
+def test_diagnostics_plot_and_summary_over_seeds(tmp_path):
+    from crl_bench.plots import exploration_summary, plot_diagnostics
+
+    dirs = []
+    for m, offsets in (("crl", (0, 2)), ("random", (5,))):
+        for k, off in enumerate(offsets):
+            dirs.append(tmp_path / f"{m}{k}")
+            _diag_run(dirs[-1], m, off)
+    assert plot_diagnostics(dirs, tmp_path / "d.png").read_bytes()[:4] == b"\x89PNG"
+    text, numbers = exploration_summary(dirs)
+    tiles = numbers["crl"]["episode_tiles_visited"]
+    # last 20% of 1000 frames: updates 9 and 10 -> per seed 9.5 and 11.5; mean 10.5, se 1.0
+    assert numbers["crl"]["runs"] == 2 and tiles["mean"] == 10.5 and abs(tiles["se"] - 1.0) < 1e-12
+    assert numbers["random"]["episode_tiles_visited"]["mean"] == 14.5
+    assert "| crl | 2 |" in text and "10.500 (1.000)" in text
