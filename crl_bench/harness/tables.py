@@ -2,6 +2,12 @@
 
 Rows are methods, column groups are tasks (SPL, SoftSPL, Success, DistanceToGoal; ``explore``:
 coverage in tiles), each entry ``mean (standard error)`` over seeds, with the number of seeds stated.
+
+A second table gives each method's gap to a reference row per task (``scratch`` when it has cells
+of the task, else the table's first method) with a 95% bootstrap interval
+(:func:`bootstrap_gaps`): each replicate resamples the seeds of both rows and the evaluation
+episodes by test house (``episodes.jsonl`` of every cell; the same houses for both rows). A cell
+without ``episodes.jsonl`` counts only through its seed.
 """
 
 from __future__ import annotations
@@ -17,6 +23,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from crl_bench.bootstrap import cluster_counts, draw, interval  # noqa: E402
 from crl_bench.harness.downstream import aggregate  # noqa: E402
 from crl_bench.harness.evaluate import COVERAGE_KEYS, METRIC_KEYS, metric_keys  # noqa: E402
 from crl_bench.plots import save_figure  # noqa: E402
@@ -24,6 +31,8 @@ from crl_bench.plots import save_figure  # noqa: E402
 COLUMN_NAMES = {"spl": "SPL", "softspl": "SoftSPL", "success": "Success", "distance_to_goal": "DistanceToGoal",
                 "tiles_visited": "Coverage"}
 TASK_ORDER = ("imagenav", "objectnav", "pointnav", "explore")
+REFERENCE = "scratch"
+"""The preferred reference row of the gap table (random-init does not exist downstream)."""
 CURVE_KEYS = {"explore": "episode_tiles_visited"}
 """Training-curve metric per task (default ``episode_softspl``)."""
 
@@ -65,8 +74,100 @@ def _n_seeds(agg: dict) -> int:
     return next(iter(agg.values()))["n"]
 
 
-def markdown_table(cells: list[dict]) -> str:
-    """Table 1 as Markdown."""
+def house_of(episode_id: str) -> str:
+    """The house of a fixed episode from its id (``<task>-<split>-<house>-<k>``; else the id itself)."""
+    parts = str(episode_id).rsplit("-", 2)
+    return parts[1] if len(parts) == 3 else str(episode_id)
+
+
+def _read_episodes(cell: dict) -> list[dict] | None:
+    path = Path(cell["_dir"]) / "episodes.jsonl"
+    if not path.is_file():
+        return None
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def reference_of(methods: list[str], task: str, aggs: dict) -> str:
+    """The reference row of a task: ``scratch`` when it has cells there, else the first method that has."""
+    have = [m for m in methods if (m, task) in aggs]
+    return REFERENCE if REFERENCE in have else have[0]
+
+
+def _cell_replicates(cell: dict, records: list[dict] | None, metric: str, houses: dict[str, int],
+                     counts: np.ndarray) -> np.ndarray:
+    """(n_boot,) the cell's mean of ``metric`` over the episodes of each replicate's drawn houses."""
+    if not records or any(r.get(metric) is None for r in records):
+        return np.full(len(counts), float(cell[metric]))
+    h = np.array([houses[house_of(r["episode_id"])] for r in records])
+    total = np.bincount(h, weights=[float(r[metric]) for r in records], minlength=len(houses))
+    n = np.bincount(h, minlength=len(houses)).astype(np.float64)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return (counts @ total) / (counts @ n)  # NaN where no drawn house holds an episode of the cell
+
+
+def _seed_means(reps: list[np.ndarray], rng: np.random.Generator) -> np.ndarray:
+    """(n_boot,) the mean over a resample of the seeds (cells) in every replicate."""
+    v = np.stack(reps)  # (seeds, n_boot)
+    picks = np.stack([draw(len(reps), rng) for _ in range(v.shape[1])])  # (n_boot, seeds)
+    return v[picks, np.arange(v.shape[1])[:, None]].mean(axis=1)
+
+
+def bootstrap_gaps(cells: list[dict], n_boot: int = 1000, seed: int = 0) -> dict[tuple[str, str], dict]:
+    """``{(method, task): {metric: {"gap", "lo", "hi", "reference", "n_boot", "houses"}}}``: each
+    method's gap (mean over its seeds minus the reference row's) with a 95% interval (module doc)."""
+    methods, tasks, aggs = table_rows(cells)
+    rng = np.random.default_rng(seed)
+    out: dict = {}
+    for task in tasks:
+        ref = reference_of(methods, task, aggs)
+        mine = [c for c in cells if c["task"] == task]
+        records = {c["_dir"]: _read_episodes(c) for c in mine}
+        labels = sorted({house_of(r["episode_id"]) for recs in records.values() for r in recs or ()})
+        houses = {h: k for k, h in enumerate(labels)}
+        counts = cluster_counts(max(len(labels), 1), n_boot, rng)  # shared by every row: paired on houses
+        for metric in metric_keys(task):
+            reps = {m: [_cell_replicates(c, records[c["_dir"]], metric, houses, counts)
+                        for c in sorted(mine, key=lambda c: c["seed"]) if c["method"] == m and metric in c]
+                    for m in methods if (m, task) in aggs}
+            if not reps.get(ref):
+                continue
+            for m in methods:
+                if m == ref or not reps.get(m):
+                    continue
+                boot = _seed_means(reps[m], rng) - _seed_means(reps[ref], rng)
+                lo, hi = interval(boot)
+                gap = aggs[(m, task)][metric]["mean"] - aggs[(ref, task)][metric]["mean"]
+                out.setdefault((m, task), {})[metric] = {"gap": float(gap), "lo": lo, "hi": hi, "reference": ref,
+                                                         "n_boot": n_boot, "houses": len(labels)}
+    return out
+
+
+def gap_table(cells: list[dict], gaps: dict) -> str:
+    """The gap table (Markdown) and its note; empty when no method has a reference to differ from."""
+    if not gaps:
+        return ""
+    methods, tasks, aggs = table_rows(cells)
+    cols = [(t, m) for t in tasks for m in metric_keys(t)]
+    header = ["gap to reference (95% CI)"] + [f"{t} {COLUMN_NAMES[m]}" for t, m in cols]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    refs = {t: reference_of(methods, t, aggs) for t in tasks}
+    for method in methods:
+        row = [method]
+        for t, m in cols:
+            g = gaps.get((method, t), {}).get(m)
+            row.append("reference" if refs[t] == method else
+                       "-" if g is None else f"{g['gap']:+.3f} [{g['lo']:+.3f}, {g['hi']:+.3f}]")
+        lines.append("| " + " | ".join(row) + " |")
+    n_boot = next(iter(next(iter(gaps.values())).values()))["n_boot"]
+    lines += ["", "Gap of each row's mean to the reference row ("
+              + ", ".join(f"{t}: {r}" for t, r in refs.items()) + f"); 95% intervals from {n_boot} bootstrap "
+              "replicates, each resampling the seeds of both rows and the evaluation episodes by test house "
+              "(the same houses for both rows)."]
+    return "\n".join(lines)
+
+
+def markdown_table(cells: list[dict], gaps: dict | None = None) -> str:
+    """Table 1 as Markdown, then the gap table (``gaps``: :func:`bootstrap_gaps`, computed when None)."""
     methods, tasks, aggs = table_rows(cells)
     header = ["method"] + [f"{t} {COLUMN_NAMES[m]}" for t in tasks for m in metric_keys(t)]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
@@ -78,23 +179,30 @@ def markdown_table(cells: list[dict]) -> str:
     lines.append(f"Mean (standard error) over {', '.join(map(str, seeds))} seed(s) per cell; "
                  "DistanceToGoal in metres (lower is better)"
                  + ("; Coverage in distinct 0.1 m tiles visited per episode." if "explore" in tasks else "."))
-    return "\n".join(lines)
+    extra = gap_table(cells, bootstrap_gaps(cells) if gaps is None else gaps)
+    return "\n".join(lines + (["", extra] if extra else []))
 
 
-def csv_table(cells: list[dict]) -> str:
-    """Table 1 as CSV: one row per (method, task) with mean, se and n of each metric."""
+def csv_table(cells: list[dict], gaps: dict | None = None) -> str:
+    """Table 1 as CSV: one row per (method, task) with mean, se and n of each metric, then the
+    reference row and, per metric, the gap to it and its 95% interval (empty for the reference)."""
     methods, tasks, aggs = table_rows(cells)
+    gaps = bootstrap_gaps(cells) if gaps is None else gaps
     buf = io.StringIO()
     w = csv.writer(buf)
     keys = METRIC_KEYS + COVERAGE_KEYS
-    w.writerow(["method", "task", "n_seeds"] + [f"{m}_{s}" for m in keys for s in ("mean", "se")])
+    w.writerow(["method", "task", "n_seeds"] + [f"{m}_{s}" for m in keys for s in ("mean", "se")]
+               + ["gap_reference"] + [f"{m}_gap{s}" for m in keys for s in ("", "_lo", "_hi")])
     for method in methods:
         for task in tasks:
             agg = aggs.get((method, task))
             if agg is None:
                 continue
+            g = gaps.get((method, task), {})
             w.writerow([method, task, _n_seeds(agg)] + [f"{agg[m][s]:.6f}" if m in agg else ""
-                                                         for m in keys for s in ("mean", "se")])
+                                                         for m in keys for s in ("mean", "se")]
+                       + [reference_of(methods, task, aggs)]
+                       + [f"{g[m][s]:.6f}" if m in g else "" for m in keys for s in ("gap", "lo", "hi")])
     return buf.getvalue()
 
 
@@ -135,9 +243,16 @@ def write_tables(cells: list[dict], out_dir: Path) -> dict[str, Path]:
     methods, tasks, aggs = table_rows(cells)
     paths = {"md": out_dir / "results.md", "csv": out_dir / "results.csv", "json": out_dir / "results.json",
              "png": out_dir / "training_curves.png"}
-    paths["md"].write_text(markdown_table(cells) + "\n")
-    paths["csv"].write_text(csv_table(cells))
-    paths["json"].write_text(json.dumps({f"{m}/{t}": aggs[(m, t)] for m in methods for t in tasks
+    gaps = bootstrap_gaps(cells)
+    paths["md"].write_text(markdown_table(cells, gaps) + "\n")
+    paths["csv"].write_text(csv_table(cells, gaps))
+
+    def with_gaps(m: str, t: str) -> dict:  # each metric's entry also holds its gap to the reference
+        g = gaps.get((m, t), {})
+        return {k: {**v, **({"gap_reference": g[k]["reference"], "gap": g[k]["gap"], "gap_lo": g[k]["lo"],
+                             "gap_hi": g[k]["hi"]} if k in g else {})} for k, v in aggs[(m, t)].items()}
+
+    paths["json"].write_text(json.dumps({f"{m}/{t}": with_gaps(m, t) for m in methods for t in tasks
                                          if (m, t) in aggs}, indent=2))
     plot_curves(cells, paths["png"])
     return paths

@@ -1,11 +1,14 @@
 """Probe tables: one row per method (mean (standard error) over pretraining seeds), a random-init
 floor, and a 95% bootstrap confidence interval of each method's gap to it.
 
-The bootstrap resamples, per replicate, the test items (frames, queries or images; the same
-resample for every row, so the gap is paired) and, independently, the seeds of the method and the
-seeds of the random-init row; the gap is the difference of the seed-means of the task's primary
-metric (:data:`crl_bench.probes.tasks.PRIMARY`). Test frames of one house are not independent,
-so these intervals are if anything too narrow; a gap whose interval holds 0 is no difference.
+The bootstrap (:mod:`crl_bench.bootstrap`) resamples, per replicate, the test *houses* (each
+bringing all its frames or queries; the same resample for every row, so the gap is paired on
+houses) and, independently, the pretraining seeds of the method and the initialisation seeds of
+the random-init row; the gap is the difference of the seed-means of the task's primary metric
+(:data:`crl_bench.probes.tasks.PRIMARY`) on the resampled items. Frames of one house are
+correlated, so resampling frames as if independent (``unit="item"``) gives intervals that are too
+narrow; photos of an image folder have no house and are resampled one by one. A gap whose
+interval holds 0 is no difference.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from crl_bench.bootstrap import cluster_members, draw, interval, resample_items
 from crl_bench.probes.tasks import PRIMARY, TaskResult
 
 __all__ = ["FLOOR", "ProbeRow", "aggregate", "bootstrap_gaps", "csv_table", "markdown_table", "write_report"]
@@ -75,16 +79,25 @@ def aggregate(rows: list[ProbeRow]) -> dict[str, dict[str, dict[str, dict]]]:
     return out
 
 
-def bootstrap_gaps(rows: list[ProbeRow], n_boot: int = 1000, seed: int = 0) -> dict[str, dict[str, dict]]:
+def bootstrap_gaps(rows: list[ProbeRow], n_boot: int = 1000, seed: int = 0,
+                   unit: str = "house") -> dict[str, dict[str, dict]]:
     """``{method: {task: {"gap", "lo", "hi"}}}``: each method's gap to its random-init floor (same
-    architecture) on the task's primary metric, with a 95% bootstrap interval (see the module doc)."""
+    architecture) on the task's primary metric, with a 95% bootstrap interval (see the module doc).
+
+    Args:
+        unit: what is resampled among the test items: ``house`` (clusters; the honest choice) or
+            ``item`` (every frame independent; too narrow, kept for comparison).
+    """
+    if unit not in ("house", "item"):
+        raise ValueError(f"unit must be house or item, not {unit!r}")
     rng = np.random.default_rng(seed)
     out: dict = {}
     for task in TASK_ORDER:
         have = [r for r in rows if task in r.results]
         if not have:
             continue
-        n_items = have[0].results[task].n_items
+        first = have[0].results[task]
+        members = cluster_members(first.groups if unit == "house" else None, first.n_items)
         pairs = {m: ([r for r in have if r.method == m], [r for r in _floor_of(m, have)])
                  for m in _methods(have) if not m.startswith(FLOOR)}
         pairs = {m: p for m, p in pairs.items() if p[0] and p[1]}
@@ -93,19 +106,17 @@ def bootstrap_gaps(rows: list[ProbeRow], n_boot: int = 1000, seed: int = 0) -> d
         index = {id(r): k for k, r in enumerate(have)}
         boots = {m: np.zeros(n_boot) for m in pairs}
         for b in range(n_boot):
-            idx = rng.integers(n_items, size=n_items)
+            idx = resample_items(members, rng)
             vals = np.array([r.results[task].primary(task, idx) for r in have])
             for m, (mine, floor) in pairs.items():
-                ms = rng.integers(len(mine), size=len(mine))
-                fs = rng.integers(len(floor), size=len(floor))
-                boots[m][b] = (vals[[index[id(mine[i])] for i in ms]].mean()
-                               - vals[[index[id(floor[i])] for i in fs]].mean())
+                boots[m][b] = (vals[[index[id(mine[i])] for i in draw(len(mine), rng)]].mean()
+                               - vals[[index[id(floor[i])] for i in draw(len(floor), rng)]].mean())
         for m, (mine, floor) in pairs.items():
             gap = (np.mean([r.results[task].primary(task) for r in mine])
                    - np.mean([r.results[task].primary(task) for r in floor]))
-            lo, hi = np.nanpercentile(boots[m], [2.5, 97.5])
-            out.setdefault(m, {})[task] = {"metric": PRIMARY[task], "gap": float(gap), "lo": float(lo),
-                                           "hi": float(hi), "n_boot": n_boot}
+            lo, hi = interval(boots[m])
+            out.setdefault(m, {})[task] = {"metric": PRIMARY[task], "gap": float(gap), "lo": lo, "hi": hi,
+                                           "n_boot": n_boot, "unit": unit, "clusters": len(members)}
     return out
 
 
@@ -169,7 +180,8 @@ def markdown_table(rows: list[ProbeRow], gaps: dict, chance: dict | None = None)
                 g = gaps[method].get(t)
                 cells.append("-" if g is None else f"{g['gap']:+.3f} [{g['lo']:+.3f}, {g['hi']:+.3f}]")
             lines.append(f"| {method} | " + " | ".join(cells) + " |")
-        lines += ["", "Bootstrap over test items and seeds (paired on items).", ""] + verdicts(gaps, gap_tasks)
+        lines += ["", "95% intervals: bootstrap over test houses (all frames of a drawn house; the same houses "
+                  "for both rows) and over each row's seeds.", ""] + verdicts(gaps, gap_tasks)
     return "\n".join(lines)
 
 

@@ -13,7 +13,8 @@ Tasks (primary metric first, the one the report's confidence intervals are about
 * ``images`` - a user's image folder (optional): top-1, top-5, balanced accuracy, k-NN accuracy.
 
 Each result keeps, besides its metrics, what is needed to recompute the primary metric on a
-resample of the test items (:class:`TaskResult`), for the bootstrap of :mod:`crl_bench.probes.report`.
+resample of the test items (:class:`TaskResult`), and the test house of every item (``groups``),
+for the house (cluster) bootstrap of :mod:`crl_bench.probes.report`.
 """
 
 from __future__ import annotations
@@ -36,13 +37,15 @@ PRIMARY = {"room_type": "balanced_accuracy", "objects": "map", "free_space": "ba
 
 @dataclass
 class TaskResult:
-    """Metrics of one task and the test items' predictions (``kind``: ``class``, ``multilabel``, ``hits``)."""
+    """Metrics of one task and the test items' predictions (``kind``: ``class``, ``multilabel``, ``hits``);
+    ``groups``: the cluster (test house) of each item, None when the items are independent (photos)."""
 
     metrics: dict[str, float]
     kind: str
     pred: np.ndarray
     target: np.ndarray | None = None
     info: dict = field(default_factory=dict)
+    groups: np.ndarray | None = None
 
     def primary(self, task: str, idx=None) -> float:
         """The task's primary metric on the test items ``idx`` (all when None)."""
@@ -64,7 +67,8 @@ def _parts(a: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray
     return (np.nonzero(a["part"] == k)[0] for k in range(3))
 
 
-def _classify(feats, y, parts, n_classes: int, cfg: LinearProbeConfig, top5: bool = True) -> TaskResult:
+def _classify(feats, y, parts, n_classes: int, cfg: LinearProbeConfig, top5: bool = True,
+              groups: np.ndarray | None = None) -> TaskResult:
     fit, stop, test = parts
     scores, info = fit_linear(feats[fit], y[fit], feats[stop], y[stop], feats[test], n_classes, cfg=cfg)
     bank = np.concatenate([fit, stop])
@@ -76,7 +80,7 @@ def _classify(feats, y, parts, n_classes: int, cfg: LinearProbeConfig, top5: boo
         m["top5"] = M.top_k_accuracy(scores, yt, 5)
     m["knn_accuracy"] = float((kpred == yt).mean())
     m["knn_balanced_accuracy"] = M.balanced_accuracy(kpred, yt)
-    return TaskResult(m, "class", pred, yt, info)
+    return TaskResult(m, "class", pred, yt, info, None if groups is None else groups[test])
 
 
 def _objects(feats, a, parts, cfg: LinearProbeConfig) -> TaskResult:
@@ -91,7 +95,7 @@ def _objects(feats, a, parts, cfg: LinearProbeConfig) -> TaskResult:
     info = {**info, "columns": cols, "ap": {L.CATEGORIES[c]: round(float(v), 4) for c, v in zip(cols, ap)}}
     m = {"map": M.mean_average_precision(scores, y[test], columns=cols),
          "knn_map": M.mean_average_precision(knn, y[test], columns=cols)}
-    return TaskResult(m, "multilabel", scores, y[test], info)
+    return TaskResult(m, "multilabel", scores, y[test], info, a["house"][test])
 
 
 def chance_levels(sets: dict[str, dict[str, np.ndarray]]) -> dict[str, float]:
@@ -129,12 +133,13 @@ def probe_all(encoder, sets: dict[str, dict[str, np.ndarray]], folder=None,
     t1 = time.perf_counter()
     room, free, place = sets["room"], sets["free"], sets["place"]
     out = {"room_type": _classify(feats["room"], room["room_type"].astype(np.int64), _parts(room),
-                                  len(L.ROOM_TYPES), cfg),
+                                  len(L.ROOM_TYPES), cfg, groups=room["house"]),
            "objects": _objects(feats["room"], room, _parts(room), cfg),
            "free_space": _classify(feats["free"], free["free_bin"].astype(np.int64), _parts(free),
-                                   len(L.FREE_SPACE_NAMES), cfg, top5=False)}
+                                   len(L.FREE_SPACE_NAMES), cfg, top5=False, groups=free["house"])}
     hits = place_hits(feats["place"], place["house"], place["role"], place["pair"])
-    out["same_place"] = TaskResult({"recall_at_1": M.recall_at_1(hits)}, "hits", hits)
+    out["same_place"] = TaskResult({"recall_at_1": M.recall_at_1(hits)}, "hits", hits,
+                                   groups=place["house"][place["role"] == 0])
     if folder is not None:
         data = folder[0]
         out["images"] = _classify(folder_feats, data.labels, _parts({"part": data.part}), len(data.classes), cfg)

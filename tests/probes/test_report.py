@@ -41,6 +41,45 @@ def test_aggregate_and_gap_intervals():
     assert float(crl["ci_lo"]) > 0 and crl["n"] == "3"
 
 
+def test_house_bootstrap_is_wider_when_the_signal_is_one_house():
+    """All of crl's advantage lies in the frames of one test house out of 10: resampling frames as
+    if independent calls it a sure gain, resampling houses says it may well be none."""
+    n_houses, per_house = 10, 40
+    house = np.repeat(np.arange(n_houses), per_house)
+    y = np.arange(len(house)) % 4
+    floor_pred = np.where(np.arange(len(house)) % 8 < 2, y, (y + 1) % 4)  # right on a quarter, everywhere
+    crl_pred = np.where(house == 0, y, floor_pred)
+
+    def mk(method, pred):
+        acc = float((pred == y).mean())
+        res = TaskResult({"balanced_accuracy": acc, "top1": acc}, "class", pred, y, groups=house)
+        return ProbeRow(method, 0, method, "small_cnn", {"room_type": res})
+
+    rows = [mk("random-init", floor_pred), mk("crl", crl_pred)]
+    frames = bootstrap_gaps(rows, n_boot=400, seed=0, unit="item")["crl"]["room_type"]
+    houses = bootstrap_gaps(rows, n_boot=400, seed=0)["crl"]["room_type"]
+    assert frames["gap"] == houses["gap"] and 0.05 < houses["gap"] < 0.1
+    assert houses["unit"] == "house" and houses["clusters"] == n_houses and frames["clusters"] == len(house)
+    assert frames["lo"] > 0  # the frame bootstrap: a clear gain
+    assert houses["lo"] <= 0 < houses["hi"]  # the house bootstrap: could be nothing
+    assert houses["hi"] - houses["lo"] > 2 * (frames["hi"] - frames["lo"])
+    assert "test houses" in markdown_table(rows, {"crl": {"room_type": houses}})
+
+
+def test_cluster_members_and_resamples():
+    from crl_bench.bootstrap import cluster_counts, cluster_members, resample_items
+
+    members = cluster_members(np.array([3, 1, 3, 2, 1]), 5)
+    assert [m.tolist() for m in members] == [[1, 4], [3], [0, 2]]
+    assert [m.tolist() for m in cluster_members(None, 3)] == [[0], [1], [2]]
+    rng = np.random.default_rng(0)
+    idx = resample_items(members, rng)
+    for m in members:  # a cluster comes whole or not at all
+        assert np.isin(m, idx).all() or not np.isin(m, idx).any()
+    counts = cluster_counts(3, 50, rng)
+    assert counts.shape == (50, 3) and (counts.sum(axis=1) == 3).all()
+
+
 def test_verdict_says_plainly_when_nothing_separates():
     rows = [row("random-init", 0, 0.3), row("crl", 0, 0.3)]
     lines = verdicts(bootstrap_gaps(rows, n_boot=100), ["room_type"])
