@@ -254,11 +254,22 @@ class DownstreamConfig(PPOConfig):
     stop_logit_init: float = 0.0
     """Initial bias of the policy's STOP logit (0: habitat's zero init; see ``ActorCritic``)."""
     slack_reward: float | None = None
-    """Per-step reward of training episodes (None: the task's ``SLACK_REWARD``)."""
+    """Per-step reward of training episodes (None: the task's ``SLACK_REWARD``: habitat-baselines'
+    -0.01 for PointNav, -1e-3 for ObjectNav and ImageNav; the CRL authors' ImageNav config uses
+    -1e-4; the paper is silent)."""
+    # PPO settings of the downstream agents where the paper is silent: the CRL authors' downstream
+    # configs (issue 12). The paper's text gives lr, clip, entropy, gamma, tau, rollout and epochs.
+    num_minibatches: int = 4
+    """Minibatches per epoch (the authors' downstream configs: 4; the paper is silent)."""
+    max_grad_norm: float = 0.2
+    """Gradient norm clip (the authors' downstream configs: 0.2; the paper is silent)."""
+    normalize_advantages: bool = False
+    """Standardise advantages per minibatch (the authors' configs: ``use_normalized_advantage:
+    False``; the paper is silent)."""
 
 
 TASK_OVERRIDES: dict[str, dict] = {
-    "imagenav": {"num_envs": 6, "ppo_epochs": 2, "num_minibatches": 4, "max_grad_norm": 0.2},
+    "imagenav": {"num_envs": 6, "ppo_epochs": 2},
 }
 """The CRL authors' per-task downstream settings that differ from :class:`DownstreamConfig`'s defaults
 (applied to the ``paper`` profile only)."""
@@ -273,7 +284,7 @@ DOWNSTREAM_PROFILES: dict[str, DownstreamConfig] = {
         num_envs=2, image_size=64, hidden_size=256, rollout_steps=64, ppo_epochs=2, num_minibatches=2,
         total_frames=50_000, max_episode_steps=150, train_distance=(1.0, 4.0), eval_episodes=50,
         eval_max_distance=4.0, encoder="small_cnn", lr=5e-4, seeds=3, backend="cpu", device="cpu",
-        stop_logit_init=-2.0, min_steps_per_house=1500,
+        stop_logit_init=-2.0, min_steps_per_house=1500, max_grad_norm=0.5, normalize_advantages=True,
     ),
     "paper": DownstreamConfig(),
 }
