@@ -195,48 +195,74 @@ def plot_pretrain(runs: list[Path], out: Path = Path("runs/exploration.png"), di
 def run(method: list[str] = ["crl"], task: list[str] = ["objectnav"],  # noqa: B006
         profile: Literal["smoke", "small", "paper"] = "small", seeds: int | None = None,
         encoder: Path | None = None, out: Path = Path("runs/run"), no_freeze: bool = False,
-        weights: str | None = None, image_size: int | None = None) -> int:
+        weights: str | None = None, image_size: int | None = None, pretrain_seeds: int = 1,
+        probe_data: Path | None = None) -> int:
     """Pretrain (or reuse) encoders, train frozen-encoder agents over seeds, print the paper's table.
+
+    With ``--task probe`` (the paper's Table 3) each method's encoders are probed instead of trained
+    on: one probe cell per *pretraining* seed (``--pretrain-seeds``; ``--seeds`` counts downstream
+    seeds and does not apply), plus a random-init floor, into ``probe_results.{md,csv,json}``.
 
     Args:
         method: pretraining methods (crl, random, counts, rnd, atc, imagenet, pointnav), scratch, or all.
-        task: imagenav, objectnav, pointnav, or all.
+        task: imagenav, objectnav, pointnav, explore, probe, or all (the four downstream tasks).
         profile: smoke, small (a 2-core CPU), paper (GPUs).
-        seeds: seeds per cell (default: the profile's).
+        seeds: downstream seeds per cell (default: the profile's); the encoder is pretraining seed 0's.
         encoder: any encoder checkpoint directory in the common format (with a single method).
-        out: run directory: cells/, pretrain/, results.{md,csv,json}, training_curves.png.
+        out: run directory: cells/, pretrain/, results.{md,csv,json}, training_curves.png, probe_results.*.
         no_freeze: train the encoder too (the paper's freeze ablation).
         weights: ImageNet weights file for method imagenet.
         image_size: override the profile's image size.
+        pretrain_seeds: task probe: pretraining seeds 0..N-1 per method, each its own encoder and
+            cell cells/<method>/probe/seed<k> (seed 0: pretrain/<method>-<profile>, the downstream
+            cells' encoder; seed k > 0: pretrain/<method>-<profile>-s<k>, pretrained when missing).
+        probe_data: task probe: probe data directory (default <out>/probe_data, built with
+            crl-bench probe-data's defaults at the encoders' input size when missing).
     """
     from crl_bench.harness.run import run as run_grid
     from crl_bench.rl.distributed import context
 
     table = run_grid(method, task, profile, seeds, encoder, out, freeze=not no_freeze, weights=weights,
-                     image_size=image_size)
+                     image_size=image_size, pretrain_seeds=pretrain_seeds, probe_data=probe_data)
     if context().is_main:  # under torchrun, rank 0 reports
         print(table)
-        print(f"\nwrote {out / 'results.md'}, results.csv, results.json, training_curves.png")
+        wrote = (["results.md", "results.csv", "results.json", "training_curves.png"]
+                 if any(t != "probe" for t in task) else []) + (["probe_results.{md,csv,json}"] if "probe" in task
+                                                                 else [])
+        print(f"\nwrote {', '.join(str(out / w) for w in wrote)}")
     return 0
 
 
-def table(runs: list[Path], out: Path | None = None) -> int:
-    """Aggregate downstream cells of any runs into the paper's Table 1 (Markdown and CSV).
+def table(runs: list[Path], out: Path | None = None, bootstrap: int = 1000) -> int:
+    """Aggregate the cells of any runs into the paper's Table 1 (Markdown and CSV) and, when there
+    are probe cells, the probe table (Table 3).
 
     Args:
         runs: run directories (searched for finished cells).
-        out: also write results.{md,csv,json} and training_curves.png here.
+        out: also write results.{md,csv,json} and training_curves.png (probe cells:
+            probe_results.{md,csv,json}) here.
+        bootstrap: bootstrap replicates of the 95% intervals of the gaps (Table 1: to scratch, else the
+            first method; probes: to random-init).
     """
-    from crl_bench.harness.tables import csv_table, find_cells, markdown_table, write_tables
+    from crl_bench.harness.tables import bootstrap_gaps, csv_table, find_cells, markdown_table, write_tables
 
-    cells = find_cells(runs)
-    if not cells:
-        raise ValueError(f"no finished downstream cells under {', '.join(map(str, runs))}")
-    print(markdown_table(cells))
-    print()
-    print(csv_table(cells))
-    if out is not None:
-        write_tables(cells, out)
+    cells, probes = find_cells(runs), find_cells(runs, probe=True)
+    if not cells and not probes:
+        raise ValueError(f"no finished downstream or probe cells under {', '.join(map(str, runs))}")
+    if cells:
+        gaps = bootstrap_gaps(cells, n_boot=bootstrap)
+        print(markdown_table(cells, gaps))
+        print()
+        print(csv_table(cells, gaps))
+        if out is not None:
+            write_tables(cells, out, n_boot=bootstrap)
+    if probes:
+        import tempfile
+
+        from crl_bench.probes.cells import write_probe_table
+
+        with tempfile.TemporaryDirectory() as tmp:
+            print(write_probe_table(probes, out if out is not None else tmp, n_boot=bootstrap)["markdown"])
     return 0
 
 

@@ -4,6 +4,13 @@ For each method: get the encoder (``--encoder DIR``; else a finished pretraining
 profile under ``<out>/pretrain/<method>-<profile>``; else pretrain one there, resuming if it was
 interrupted); ``scratch`` trains its encoder end to end. For each task and seed: run the cell
 (:func:`crl_bench.harness.downstream.run_cell`, skipped if finished). Then write the table.
+
+The task ``probe`` (the paper's Table 3, :mod:`crl_bench.probes`) varies the *pretraining* seed
+instead: its cells are ``cells/<method>/probe/seed<k>/`` with ``k`` in ``0..pretrain_seeds-1``, the
+encoder of seed 0 the one the downstream cells use (``pretrain/<method>-<profile>``), that of
+seed ``k > 0`` pretrained into ``pretrain/<method>-<profile>-s<k>``; ``cells/random-init/probe/seed<s>/``
+hold the random-init floor (frozen fresh encoders of the same architecture); the probe table goes
+to ``<out>/probe_results.{md,csv,json}``. ``scratch`` has no encoder to probe and is skipped there.
 """
 
 from __future__ import annotations
@@ -13,26 +20,35 @@ from pathlib import Path
 from crl_bench.harness.downstream import DOWNSTREAM_TASKS, run_cell
 from crl_bench.harness.tables import find_cells, markdown_table, write_tables
 from crl_bench.methods import METHODS, method_class
+from crl_bench.probes.cells import PROBE_TASK
 from crl_bench.profiles import get_downstream_profile, get_profile
 from crl_bench.rl import distributed
 
 DOWNSTREAM_METHODS = tuple(METHODS) + ("scratch",)
 """Every pretraining method plus ``scratch``."""
+RUN_TASKS = DOWNSTREAM_TASKS + (PROBE_TASK,)
+"""What ``--task`` takes (``all``: the downstream tasks; name ``probe`` to add the probes)."""
 
 
-def expand(names: list[str], valid: tuple[str, ...], what: str) -> list[str]:
-    """``all`` -> every valid name; otherwise check each name (ValueError naming the valid ones)."""
+def expand(names: list[str], valid: tuple[str, ...], what: str, all_means: tuple[str, ...] | None = None) -> list[str]:
+    """``all`` -> every valid name (or ``all_means``); otherwise check each name (ValueError naming the valid ones)."""
     if names == ["all"] or names == "all":
-        return list(valid)
+        return list(all_means or valid)
     for n in names:
         if n not in valid:
             raise ValueError(f"unknown {what} {n!r}; valid {what}s: {', '.join(valid)} (or all)")
     return list(names)
 
 
+def pretrain_dir(method: str, profile: str, out: Path, seed: int = 0) -> Path:
+    """Where ``run`` keeps the pretraining run of a method and pretraining seed."""
+    return Path(out) / "pretrain" / (f"{method}-{profile}" + (f"-s{seed}" if seed else ""))
+
+
 def resolve_encoder(method: str, profile: str, out: Path, encoder: Path | None, weights: str | None,
-                    progress: bool) -> Path | None:
-    """The encoder checkpoint directory a method's downstream agents load (None for scratch)."""
+                    progress: bool, seed: int = 0) -> Path | None:
+    """The encoder checkpoint directory a method's downstream agents (or probes) load (None for scratch):
+    ``encoder``, else the finished run of ``seed`` under ``out/pretrain`` (pretrained there when missing)."""
     if method == "scratch":
         return None
     if encoder is not None:
@@ -40,25 +56,45 @@ def resolve_encoder(method: str, profile: str, out: Path, encoder: Path | None, 
     method_class(method)
     from crl_bench.pretrain import run_pretraining
 
-    run_dir = out / "pretrain" / f"{method}-{profile}"
+    run_dir = pretrain_dir(method, profile, out, seed)
     if not (run_dir / "encoder" / "manifest.json").exists():
-        run_pretraining(get_profile(profile, method=method), run_dir, resume=True, weights=weights,
+        run_pretraining(get_profile(profile, method=method, seed=seed), run_dir, resume=True, weights=weights,
                         progress=progress)
     return run_dir / "encoder"
 
 
 def run(methods: list[str], tasks: list[str], profile: str = "small", seeds: int | None = None,
         encoder: Path | None = None, out: Path = Path("runs/run"), freeze: bool = True,
-        weights: str | None = None, progress: bool = True, image_size: int | None = None) -> str:
-    """Run the grid of (method, task, seed) cells, skipping finished ones; return the Markdown table."""
+        weights: str | None = None, progress: bool = True, image_size: int | None = None,
+        pretrain_seeds: int = 1, probe_data: Path | None = None, random_init_seeds: int = 3,
+        n_boot: int = 1000) -> str:
+    """Run the grid of (method, task, seed) cells, skipping finished ones; return the Markdown table(s).
+
+    ``pretrain_seeds``, ``probe_data`` (default ``<out>/probe_data``, built at the encoders' input
+    size when missing), ``random_init_seeds`` and ``n_boot`` concern the ``probe`` task only; ``seeds``
+    (downstream seeds) does not concern it.
+    """
     methods = expand(methods, DOWNSTREAM_METHODS, "method")
-    tasks = expand(tasks, DOWNSTREAM_TASKS, "task")
+    tasks = expand(tasks, RUN_TASKS, "task", all_means=DOWNSTREAM_TASKS)
     out = Path(out)
+    downstream = [t for t in tasks if t != PROBE_TASK]
+    probing = PROBE_TASK in tasks
     if encoder is not None and len(methods) != 1:
         raise ValueError("--encoder gives one encoder: run it with a single --method")
+    if probing:
+        if pretrain_seeds < 1:
+            raise ValueError("--pretrain-seeds must be at least 1")
+        if encoder is not None and pretrain_seeds != 1:
+            raise ValueError("--encoder gives one encoder: probe it with --pretrain-seeds 1")
+        if not downstream and seeds is not None:
+            raise ValueError("--seeds counts downstream seeds; the probe task varies the pretraining seed: "
+                             "use --pretrain-seeds N")
+        if methods == ["scratch"]:
+            raise ValueError("scratch has no pretrained encoder to probe; name a pretraining method")
     for method in methods:
-        enc_dir = resolve_encoder(method, profile, out, encoder, weights, progress)
-        for task in tasks:
+        if downstream:
+            enc_dir = resolve_encoder(method, profile, out, encoder, weights, progress)
+        for task in downstream:
             overrides = {"method": method, "freeze_encoder": freeze}
             if image_size is not None:
                 overrides["image_size"] = image_size
@@ -67,8 +103,60 @@ def run(methods: list[str], tasks: list[str], profile: str = "small", seeds: int
             for seed in range(seeds if seeds is not None else cfg.seeds):
                 run_cell(cfg.replace(seed=seed), enc_dir, out / "cells" / tag / task / f"seed{seed}",
                          progress=progress)
-    cells = [c for c in find_cells([out / "cells"])
-             if c["method"] in methods and c["task"] in tasks]
-    if distributed.context().is_main:
-        write_tables(cells, out)
-    return markdown_table(cells)
+    tables = []
+    if downstream:
+        cells = [c for c in find_cells([out / "cells"]) if c["method"] in methods and c["task"] in downstream]
+        if distributed.context().is_main:
+            write_tables(cells, out)
+        tables.append(markdown_table(cells))
+    if probing:
+        tables.append(run_probes([m for m in methods if m != "scratch"], profile, out, encoder, weights, progress,
+                                 pretrain_seeds, probe_data, random_init_seeds, n_boot))
+    return "\n\n".join(tables)
+
+
+def run_probes(methods: list[str], profile: str, out: Path, encoder: Path | None, weights: str | None,
+               progress: bool, pretrain_seeds: int, probe_data: Path | None, random_init_seeds: int,
+               n_boot: int) -> str:
+    """The probe cells of every (method, pretraining seed), the random-init floor, the probe table."""
+    from crl_bench.checkpoint import load_encoder
+    from crl_bench.probes.cells import cell_done, run_probe_cell, write_probe_table
+    from crl_bench.probes.report import FLOOR
+    from crl_bench.probes.run import ensure_probe_data, random_init_encoder
+
+    data_dir = Path(probe_data) if probe_data is not None else out / "probe_data"
+    cache: dict = {}
+
+    def get_data(size: int):
+        if "sets" not in cache:
+            cache["manifest"], cache["sets"] = ensure_probe_data(data_dir, size)
+        return data_dir, cache["manifest"], cache["sets"]
+
+    kinds = set()
+    for method in methods:
+        for k in range(pretrain_seeds):
+            cell_dir = out / "cells" / method / PROBE_TASK / f"seed{k}"
+            done = cell_done(cell_dir)
+            if done is None:
+                enc_dir = resolve_encoder(method, profile, out, encoder, weights, progress, seed=k)
+                done = run_probe_cell(cell_dir, method, k, str(enc_dir), lambda d=enc_dir: load_encoder(d)[0],
+                                      get_data)
+            kinds.add((done["architecture"], done["input_size"]))
+    if len(kinds) != 1:
+        raise ValueError(f"the probe task compares encoders of one architecture and input size, got {sorted(kinds)}; "
+                         "probe mixed encoders with `crl-bench probe --encoders ...`")
+    arch, size = kinds.pop()
+    for s in range(random_init_seeds):
+        cell_dir = out / "cells" / FLOOR / PROBE_TASK / f"seed{s}"
+        done = run_probe_cell(cell_dir, FLOOR, s, f"{arch} random init, seed {s}",
+                              lambda s=s: random_init_encoder(arch, size, s), get_data)
+        if (done["architecture"], done["input_size"]) != (arch, size):
+            raise ValueError(f"{cell_dir} holds a random-init {done['architecture']} encoder at {done['input_size']} "
+                             f"px, this run probes {arch} at {size} px: use another --out")
+    wanted = set(methods) | {FLOOR}
+    cells = [c for c in find_cells([out / "cells"], probe=True) if c["method"] in wanted
+             and (c["method"] != FLOOR or c["seed"] < random_init_seeds)
+             and (c["method"] == FLOOR or c["seed"] < pretrain_seeds)]
+    if not distributed.context().is_main:
+        return ""
+    return write_probe_table(cells, out, n_boot=n_boot)["markdown"]

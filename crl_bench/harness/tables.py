@@ -27,6 +27,7 @@ from crl_bench.bootstrap import cluster_counts, draw, interval  # noqa: E402
 from crl_bench.harness.downstream import aggregate  # noqa: E402
 from crl_bench.harness.evaluate import COVERAGE_KEYS, METRIC_KEYS, metric_keys  # noqa: E402
 from crl_bench.plots import save_figure  # noqa: E402
+from crl_bench.probes.cells import PROBE_TASK  # noqa: E402
 
 COLUMN_NAMES = {"spl": "SPL", "softspl": "SoftSPL", "success": "Success", "distance_to_goal": "DistanceToGoal",
                 "tiles_visited": "Coverage"}
@@ -37,8 +38,9 @@ CURVE_KEYS = {"explore": "episode_tiles_visited"}
 """Training-curve metric per task (default ``episode_softspl``)."""
 
 
-def find_cells(run_dirs: list[Path]) -> list[dict]:
-    """Every finished cell (``cell.json``) under the given directories."""
+def find_cells(run_dirs: list[Path], probe: bool = False) -> list[dict]:
+    """Every finished downstream cell (``cell.json``) under the given directories; ``probe``: the
+    probe cells (task ``probe``, :mod:`crl_bench.probes.cells`) instead."""
     cells = []
     for d in run_dirs:
         d = Path(d)
@@ -46,7 +48,7 @@ def find_cells(run_dirs: list[Path]) -> list[dict]:
             raise FileNotFoundError(f"{d} does not exist")
         for path in sorted(d.rglob("cell.json")):
             data = json.loads(path.read_text())
-            if {"method", "task", "seed"} <= set(data):
+            if {"method", "task", "seed"} <= set(data) and (data["task"] == PROBE_TASK) == probe:
                 cells.append({**data, "_dir": str(path.parent)})
     return cells
 
@@ -236,14 +238,14 @@ def plot_curves(cells: list[dict], out: Path, key: str = "episode_softspl") -> P
     return save_figure(fig, out)
 
 
-def write_tables(cells: list[dict], out_dir: Path) -> dict[str, Path]:
+def write_tables(cells: list[dict], out_dir: Path, n_boot: int = 1000) -> dict[str, Path]:
     """results.md, results.csv, results.json and training_curves.png in ``out_dir``."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     methods, tasks, aggs = table_rows(cells)
     paths = {"md": out_dir / "results.md", "csv": out_dir / "results.csv", "json": out_dir / "results.json",
              "png": out_dir / "training_curves.png"}
-    gaps = bootstrap_gaps(cells)
+    gaps = bootstrap_gaps(cells, n_boot=n_boot)
     paths["md"].write_text(markdown_table(cells, gaps) + "\n")
     paths["csv"].write_text(csv_table(cells, gaps))
 

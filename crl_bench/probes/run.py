@@ -24,7 +24,8 @@ from crl_bench.probes.linear import LinearProbeConfig
 from crl_bench.probes.report import FLOOR, ProbeRow, bootstrap_gaps, markdown_table, write_report
 from crl_bench.probes.tasks import chance_levels, probe_all
 
-__all__ = ["ProbeError", "describe_data", "random_init_encoder", "resolve_encoder_dir", "run_probe"]
+__all__ = ["ProbeError", "check_input_size", "describe_data", "ensure_probe_data", "probe_row", "random_init_encoder",
+           "resolve_encoder_dir", "run_probe"]
 
 
 class ProbeError(ValueError):
@@ -96,18 +97,9 @@ def run_probe(encoders: list[str | Path], out: str | Path, data_dir: str | Path,
     out, data_dir = Path(out), Path(data_dir)
     rows_in = _load_all([Path(p) for p in encoders], random_init_seeds)
     folder = load_image_folder(image_folder, seed) if image_folder is not None else None
-    if not (data_dir / "manifest.json").is_file():
-        size = int(rows_in[0][3].in_size)
-        cfg = data_config or ProbeDataConfig(image_size=size)
-        print(f"building probe data in {data_dir} ({size} px) ...", flush=True)
-        build_probe_data(data_dir, cfg)
-    manifest, sets = load_probe_data(data_dir)
-    size = int(manifest["settings"]["image_size"])
+    manifest, sets = ensure_probe_data(data_dir, int(rows_in[0][3].in_size), data_config)
     for method, _, src, enc in rows_in:
-        if int(enc.in_size) != size:
-            raise ProbeError(f"encoder {src} ({method}) takes {enc.in_size} px input but the probe data in {data_dir} "
-                             f"has {size} px frames; build matching data with "
-                             f"`crl-bench probe-data --image-size {enc.in_size} --out DIR` and pass --data-dir DIR")
+        check_input_size(enc, f"{src} ({method})", manifest, data_dir)
     folder_frames = {}
     cfg = LinearProbeConfig(seed=seed)
     rows = []
@@ -116,26 +108,64 @@ def run_probe(encoders: list[str | Path], out: str | Path, data_dir: str | Path,
         if folder is not None:
             folder_frames.setdefault(enc.in_size, folder.frames(int(enc.in_size)))
             fr = (folder, folder_frames[enc.in_size])
-        results, timings, feats = probe_all(enc, sets, fr, cfg)
-        rows.append(ProbeRow(method, s, src, enc.architecture, results, timings))
-        if grids:
-            tag = "".join(c if c.isalnum() or c in "-_" else "_" for c in f"{method}-s{s}")
-            neighbour_grid(feats["room"], sets["room"], out / "nn_grids" / f"{tag}.png",
-                           title=f"{method} seed {s}: nearest val-house frames", seed=seed)
-        print(f"probed {method} seed {s} ({src}): features {timings['features']:.1f} s, "
-              f"probes {timings['probes']:.1f} s", flush=True)
+        tag = "".join(c if c.isalnum() or c in "-_" else "_" for c in f"{method}-s{s}")
+        rows.append(probe_row(method, s, src, enc, sets, cfg, fr, out / "nn_grids" / f"{tag}.png" if grids else None,
+                              seed))
     gaps = bootstrap_gaps(rows, n_boot=n_boot, seed=seed)
     chance = chance_levels(sets)
-    extra = {"data": {"dir": str(data_dir), "code_version": manifest.get("code_version"),
-                      "settings": manifest["settings"], "label_counts": manifest["label_counts"]},
+    extra = {"data": data_summary(data_dir, manifest),
              "image_folder": None if folder is None else {"root": str(folder.root), "classes": folder.classes,
                                                           "images": len(folder.paths),
                                                           "test_images": int((folder.part == 2).sum())},
-             "probe": {"lr": cfg.lr, "batch_size": cfg.batch_size, "max_epochs": cfg.max_epochs,
-                       "patience": cfg.patience, "seed": seed, "n_boot": n_boot},
+             "probe": probe_settings(cfg, n_boot),
              "seconds": round(time.perf_counter() - t0, 1)}
     paths = write_report(out, rows, gaps, chance, extra)
     return {"markdown": markdown_table(rows, gaps, chance), "paths": paths, "rows": rows}
+
+
+def ensure_probe_data(data_dir: str | Path, image_size: int, data_config: ProbeDataConfig | None = None):
+    """``(manifest, sets)`` of ``data_dir``, built first (``data_config`` or the defaults at
+    ``image_size``) when it holds no probe data."""
+    data_dir = Path(data_dir)
+    if not (data_dir / "manifest.json").is_file():
+        cfg = data_config or ProbeDataConfig(image_size=image_size)
+        print(f"building probe data in {data_dir} ({cfg.image_size} px) ...", flush=True)
+        build_probe_data(data_dir, cfg)
+    return load_probe_data(data_dir)
+
+
+def check_input_size(encoder, what: str, manifest: dict, data_dir: str | Path) -> None:
+    """ProbeError unless the encoder takes the data's frame size."""
+    size = int(manifest["settings"]["image_size"])
+    if int(encoder.in_size) != size:
+        raise ProbeError(f"encoder {what} takes {encoder.in_size} px input but the probe data in {data_dir} "
+                         f"has {size} px frames; build matching data with "
+                         f"`crl-bench probe-data --image-size {encoder.in_size} --out DIR` and pass --data-dir DIR")
+
+
+def probe_row(method: str, seed: int, source: str, encoder, sets: dict, cfg: LinearProbeConfig, folder=None,
+              grid: Path | None = None, grid_seed: int = 0) -> ProbeRow:
+    """Every probe of one encoder as a table row (and its nearest-neighbour grid at ``grid``)."""
+    results, timings, feats = probe_all(encoder, sets, folder, cfg)
+    if grid is not None:
+        neighbour_grid(feats["room"], sets["room"], grid, title=f"{method} seed {seed}: nearest val-house frames",
+                       seed=grid_seed)
+    print(f"probed {method} seed {seed} ({source}): features {timings['features']:.1f} s, "
+          f"probes {timings['probes']:.1f} s", flush=True)
+    return ProbeRow(method, seed, source, encoder.architecture, results, timings)
+
+
+def data_summary(data_dir: str | Path, manifest: dict) -> dict:
+    """What a probe report says about its data."""
+    return {"dir": str(data_dir), "code_version": manifest.get("code_version"), "settings": manifest["settings"],
+            "label_counts": manifest["label_counts"]}
+
+
+def probe_settings(cfg: LinearProbeConfig, n_boot: int | None = None) -> dict:
+    """What a probe report says about the probes (and the bootstrap, when ``n_boot`` is given)."""
+    out = {"lr": cfg.lr, "batch_size": cfg.batch_size, "max_epochs": cfg.max_epochs, "patience": cfg.patience,
+           "seed": cfg.seed}
+    return out if n_boot is None else {**out, "n_boot": n_boot}
 
 
 def describe_data(data_dir: str | Path) -> str:
