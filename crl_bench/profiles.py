@@ -257,6 +257,10 @@ class DownstreamConfig(PPOConfig):
     """Per-step reward of training episodes (None: the task's ``SLACK_REWARD``: habitat-baselines'
     -0.01 for PointNav, -1e-3 for ObjectNav and ImageNav; the CRL authors' ImageNav config uses
     -1e-4; the paper is silent)."""
+    visual_input: str = "pooled"
+    """What the trainable layer over the frozen encoder reads: ``pooled``, the encoder's average-pooled
+    feature (the paper's text: features of the final average pool), or ``spatial``, its last spatial
+    map flattened (the CRL authors' downstream code: a linear layer over the backbone's map)."""
     # PPO settings of the downstream agents where the paper is silent: the CRL authors' downstream
     # configs (issue 12). The paper's text gives lr, clip, entropy, gamma, tau, rollout and epochs.
     num_minibatches: int = 4

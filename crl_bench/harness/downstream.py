@@ -73,7 +73,7 @@ def build_policy(cfg: DownstreamConfig, encoder_dir: Path | None) -> ActorCritic
                 f"{cfg.task} runs at {cfg.image_size}px: pretrain with the same profile or pass --image-size")
         freeze = cfg.freeze_encoder
     return ActorCritic(encoder, GOAL_KEY[cfg.task], hidden_size=cfg.hidden_size, freeze_encoder=freeze,
-                       stop_logit_init=cfg.stop_logit_init)
+                       stop_logit_init=cfg.stop_logit_init, visual_input=cfg.visual_input)
 
 
 def eval_episode_indices(cfg: DownstreamConfig) -> list[int]:

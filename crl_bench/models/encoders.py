@@ -124,6 +124,22 @@ class Encoder(nn.Module):
         x = (x.to(self.mean.dtype) - self.mean) / self.std
         return self.features(x)
 
+    def spatial_features(self, x: torch.Tensor) -> torch.Tensor:
+        """The last spatial map of already-normalised images, before the pooling."""
+        raise NotImplementedError(f"{type(self).__name__} has no spatial map")
+
+    def spatial_map(self, x: torch.Tensor) -> torch.Tensor:
+        """``(B, 3, H, W)`` float images in ``[0, 1]`` -> ``(B, C, h, w)``: the map the pooled
+        feature is computed from (what the CRL authors' downstream agents read through a linear layer)."""
+        self.check_input(x)
+        return self.spatial_features((x.to(self.mean.dtype) - self.mean) / self.std)
+
+    def spatial_dim(self) -> int:
+        """``C * h * w`` of :meth:`spatial_map` at ``in_size``."""
+        probe = torch.zeros(1, 3, self.in_size, self.in_size, device=self.mean.device)
+        with torch.no_grad():
+            return int(self.spatial_map(probe).flatten(1).shape[1])
+
 
 class ResNetGN(Encoder):
     """A torchvision ResNet (random init) with GroupNorm; the output is the average-pooled feature."""
@@ -145,6 +161,12 @@ class ResNetGN(Encoder):
     def features(self, x: torch.Tensor) -> torch.Tensor:
         """Average-pooled ``(B, 512 or 2048)`` ResNet feature."""
         return self.backbone(x)
+
+    def spatial_features(self, x: torch.Tensor) -> torch.Tensor:
+        """``layer4``'s ``(B, 512 or 2048, H/32, W/32)`` map."""
+        b = self.backbone
+        x = b.maxpool(b.relu(b.bn1(b.conv1(x))))
+        return b.layer4(b.layer3(b.layer2(b.layer1(x))))
 
 
 class SmallCNN(Encoder):
@@ -171,6 +193,10 @@ class SmallCNN(Encoder):
     def features(self, x: torch.Tensor) -> torch.Tensor:
         """``(B, feature_dim)`` feature after the final ReLU."""
         return F.relu(self.fc(self.conv(x)))
+
+    def spatial_features(self, x: torch.Tensor) -> torch.Tensor:
+        """The third convolution's ``(B, 64, h, w)`` map (before the 4x4 pooling and the fc)."""
+        return self.conv[:6](x)
 
 
 #: Registry: name -> builder ``(in_size) -> Encoder``. Tests iterate over it.

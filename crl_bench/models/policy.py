@@ -75,6 +75,9 @@ class ActorCritic(nn.Module):
         visual_size: output of the visual fc (and of the image-goal fc); default ``hidden_size``
             (habitat: 512).
         embed_size: size of the goal and previous-action embeddings (32 as habitat).
+        visual_input: what the trainable visual layer reads: ``"pooled"`` (the encoder's pooled
+            feature, the paper's text) or ``"spatial"`` (its last spatial map, flattened: the CRL
+            authors' downstream code, a linear layer over the frozen backbone's map).
         stop_logit_init: initial bias of action 0's (STOP's) logit; 0 is habitat's zero bias. A
             negative value lowers the untrained policy's chance of stopping at once (with 6
             actions, -3 gives P(STOP) ~ 0.01 instead of 1/6), so early episodes last long enough
@@ -98,6 +101,7 @@ class ActorCritic(nn.Module):
         visual_size: int | None = None,
         embed_size: int = 32,
         stop_logit_init: float = 0.0,
+        visual_input: str = "pooled",
     ):
         super().__init__()
         if goal is not None and goal not in GOAL_KEYS:
@@ -113,6 +117,11 @@ class ActorCritic(nn.Module):
         self.none_action = self.num_actions
         visual_size = self.hidden_size if visual_size is None else int(visual_size)
 
+        if visual_input not in ("pooled", "spatial"):
+            raise ValueError(f"visual_input must be 'pooled' or 'spatial', got {visual_input!r}")
+        self.visual_input = visual_input
+        if visual_input == "spatial":
+            feature_dim = encoder.spatial_dim()
         self.encoder = encoder
         self.visual_fc = nn.Sequential(nn.Linear(feature_dim, visual_size), nn.ReLU(inplace=True))
         in_dim = visual_size + embed_size
@@ -172,10 +181,11 @@ class ActorCritic(nn.Module):
 
     def _encode(self, images: torch.Tensor) -> torch.Tensor:
         x = _to_image(images)
+        fn = self.encoder if self.visual_input == "pooled" else (lambda v: self.encoder.spatial_map(v).flatten(1))
         if self.freeze_encoder:
             with torch.no_grad():
-                return self.encoder(x)
-        return self.encoder(x)
+                return fn(x)
+        return fn(x)
 
     def features(self, obs: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         """Encoder outputs of a flat batch: ``{"_features": (B, F)}`` (+ ``"_imagegoal_features"``).

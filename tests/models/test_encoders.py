@@ -101,3 +101,18 @@ def test_projection_head_unit_norm():
     assert z.shape == (5, 128)
     torch.testing.assert_close(z.norm(dim=1), torch.ones(5))
     assert ProjectionHead(32, hidden=16, out=8)(torch.randn(2, 32)).shape == (2, 8)
+
+
+@pytest.mark.parametrize("name", ["small_cnn", "resnet18_gn"])
+def test_spatial_map_is_what_the_pooled_feature_is_computed_from(name):
+    torch.manual_seed(0)
+    enc = make_encoder(name, 64).eval()
+    x = torch.rand(2, 3, 64, 64)
+    with torch.no_grad():
+        m = enc.spatial_map(x)
+        assert m.ndim == 4 and m.flatten(1).shape[1] == enc.spatial_dim()
+        if name == "small_cnn":
+            pooled = torch.relu(enc.fc(torch.nn.functional.adaptive_avg_pool2d(m, 4).flatten(1)))
+        else:
+            pooled = m.mean(dim=(2, 3))
+        torch.testing.assert_close(pooled, enc(x))

@@ -282,3 +282,22 @@ def test_stop_logit_init_sets_the_untrained_stop_probability():
                                          torch.ones(8, dtype=torch.bool))
         p_stop = dist.probs[:, 0]
         assert ((p_stop > lo) & (p_stop < hi)).all(), (bias, p_stop)
+
+
+@pytest.mark.parametrize("goal", [None, "imagegoal"])
+def test_spatial_visual_input_reads_the_frozen_map_through_a_trained_layer(goal):
+    torch.manual_seed(0)
+    enc = make_encoder("small_cnn", SIZE)
+    pol = ActorCritic(enc, goal, hidden_size=HIDDEN, freeze_encoder=True, visual_size=24, visual_input="spatial")
+    assert pol.visual_fc[0].in_features == enc.spatial_dim() != enc.feature_dim
+    obs = _obs(goal, 3)
+    assert pol.features(obs)[FEATURES_KEY].shape == (3, enc.spatial_dim())
+    pol.train()
+    _loss(pol, goal).backward()
+    assert all(p.grad is None for p in pol.encoder.parameters())
+    assert pol.visual_fc[0].weight.grad.abs().sum() > 0
+    pooled = _policy(goal, freeze=True)
+    state, prev, starts = pol.initial_state(3), torch.zeros(3, dtype=torch.long), torch.ones(3, dtype=torch.bool)
+    assert not torch.allclose(pol.get_value(obs, state, prev, starts), pooled.get_value(obs, state, prev, starts))
+    with pytest.raises(ValueError, match="visual_input"):
+        ActorCritic(enc, goal, hidden_size=HIDDEN, visual_input="map")
