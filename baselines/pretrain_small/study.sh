@@ -8,7 +8,8 @@ set -uo pipefail
 OUT=${1:-runs/pretrain_study}; METHODS=${2:-"crl random"}; SEEDS=${3:-"0 1 2"}; shift 3 || true
 JOBS=${JOBS:-2}
 mkdir -p "$OUT"
-export OUT
+EXTRA="$*"  # the crl-bench flags (no spaces inside one flag)
+export OUT EXTRA
 run() {
   local m=$1 s=$2; shift 2
   local d="$OUT/$m-s$s"
@@ -21,4 +22,4 @@ run() {
 }
 export -f run
 for s in $SEEDS; do for m in $METHODS; do echo "$m $s"; done; done |
-  xargs -P "$JOBS" -L 1 bash -c 'run $0 $1 "$@"' "$@"
+  xargs -P "$JOBS" -L 1 bash -c 'run $0 $1 $EXTRA'
