@@ -18,7 +18,7 @@ import numpy as np
 
 from crl_bench.checkpoint import atomic_write_bytes
 from crl_bench.probes.linear import LinearProbeConfig
-from crl_bench.probes.report import ProbeRow, bootstrap_gaps, markdown_table, write_report
+from crl_bench.probes.report import ProbeRow, bootstrap_gaps, markdown_table, results_record, write_report
 from crl_bench.probes.run import check_input_size, probe_row, probe_settings
 from crl_bench.probes.tasks import TaskResult, chance_levels
 
@@ -40,9 +40,7 @@ def _save(cell_dir: Path, row: ProbeRow, in_size: int, extra: dict) -> dict:
     np.savez_compressed(cell_dir / ARRAYS_FILE, **arrays)
     data = {"method": row.method, "task": PROBE_TASK, "seed": row.seed, "source": row.source,
             "architecture": row.architecture, "input_size": in_size, "timings": row.timings,
-            "results": {t: {"kind": r.kind, "metrics": r.metrics,
-                            "info": {k: v for k, v in r.info.items() if k != "columns"}}
-                        for t, r in row.results.items()}, **extra}
+            "results": results_record(row), **extra}
     atomic_write_bytes(cell_dir / CELL_FILE, (json.dumps(data, indent=2, default=float) + "\n").encode())
     return data
 

@@ -24,7 +24,8 @@ import numpy as np
 from crl_bench.bootstrap import cluster_members, draw, interval, resample_items
 from crl_bench.probes.tasks import PRIMARY, TaskResult
 
-__all__ = ["FLOOR", "ProbeRow", "aggregate", "bootstrap_gaps", "csv_table", "markdown_table", "write_report"]
+__all__ = ["FLOOR", "ProbeRow", "aggregate", "bootstrap_gaps", "csv_table", "markdown_table", "results_record",
+           "write_report"]
 
 FLOOR = "random-init"
 """Method name of the frozen randomly initialised encoder rows."""
@@ -200,6 +201,12 @@ def csv_table(rows: list[ProbeRow], gaps: dict) -> str:
     return buf.getvalue()
 
 
+def results_record(row: ProbeRow) -> dict:
+    """``{task: {"kind", "metrics", "info"}}`` of a row, as JSON (the arrays stay out)."""
+    return {t: {"kind": res.kind, "metrics": res.metrics, "info": {k: v for k, v in res.info.items() if k != "columns"}}
+            for t, res in row.results.items()}
+
+
 def write_report(out_dir: str | Path, rows: list[ProbeRow], gaps: dict, chance: dict | None = None,
                  extra: dict | None = None) -> dict[str, Path]:
     """``probe_results.{md,csv,json}`` in ``out_dir``; the JSON also holds every encoder's own numbers."""
@@ -210,9 +217,7 @@ def write_report(out_dir: str | Path, rows: list[ProbeRow], gaps: dict, chance: 
     paths["csv"].write_text(csv_table(rows, gaps))
     per_encoder = [{"method": r.method, "seed": r.seed, "source": r.source, "architecture": r.architecture,
                     "timings": r.timings,
-                    "results": {t: {"metrics": res.metrics,
-                                    "info": {k: v for k, v in res.info.items() if k != "columns"}}
-                                for t, res in r.results.items()}} for r in rows]
+                    "results": results_record(r)} for r in rows]
     data = {"aggregate": aggregate(rows), "gaps": gaps, "chance": chance or {}, "encoders": per_encoder,
             **(extra or {})}
     paths["json"].write_text(json.dumps(data, indent=2, default=float) + "\n")
