@@ -234,7 +234,8 @@ def plot_curves(cells: list[dict], out: Path, key: str = "episode_softspl") -> P
         ax.set_title(f"{task}: {name} of training episodes", fontsize=9)
         ax.set_xlabel("frames")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+        if by_task.get(task):
+            ax.legend(fontsize=7)
     return save_figure(fig, out)
 
 
