@@ -124,7 +124,10 @@ class PretrainConfig(PPOConfig):
     diagnostics: bool = True
     """Log exploration diagnostics per update (``crl_bench.diagnostics``): action shares, frames
     unchanged, blocked moves, pitch at its limit, the CRL reward of the method's SimCLR model on the
-    rollout and on a fixed set of held-out frames, pixel diversity. Costs ~5% of an update."""
+    rollout and on a fixed set of held-out frames, pixel diversity. Not free: at ``small`` the
+    CRL-reward columns cost ~0.5 s an update for crl (held-out frames, 4 draws x 64) and ~1 s for
+    random (also a pass over the rollout), 0.67x of its 5 representation updates (measured side by
+    side, one torch thread); the training itself does not read them."""
     normalize_advantages: bool = False
     """Standardise the advantages of each minibatch. Pretraining: off (every config of the authors'
     code sets ``use_normalized_advantage: False``; the paper is silent): standardising a noisy
