@@ -1,4 +1,5 @@
-"""Cluster bootstrap helpers shared by the probe tables and the downstream Table 1.
+"""Statistics shared by the tables (downstream Table 1, the probe tables, pretraining summaries):
+mean and standard error over seeds, and the cluster bootstrap.
 
 Test frames (probes) and evaluation episodes (downstream) come in houses, and the items of one
 house are correlated: resampling them as if independent makes intervals too narrow. So a replicate
@@ -12,10 +13,18 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["ALPHA", "cluster_counts", "cluster_members", "draw", "interval", "resample_items"]
+__all__ = ["ALPHA", "cluster_counts", "cluster_members", "draw", "interval", "mean_se", "resample_items"]
 
 ALPHA = 0.05
 """1 - the intervals' coverage (95%)."""
+
+
+def mean_se(values) -> dict:
+    """``{"mean", "se", "n"}`` of a sequence of per-seed values; ``se`` is the standard error
+    (sample std with ddof 1 over sqrt(n)), NaN for a single value."""
+    v = np.asarray(values, dtype=np.float64)
+    se = float(v.std(ddof=1) / np.sqrt(len(v))) if len(v) > 1 else float("nan")
+    return {"mean": float(v.mean()), "se": se, "n": int(len(v))}
 
 
 def cluster_members(groups: np.ndarray | None, n: int) -> list[np.ndarray]:

@@ -9,6 +9,8 @@ from pathlib import Path
 
 import matplotlib
 
+from crl_bench.bootstrap import mean_se
+
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
@@ -72,13 +74,6 @@ def _by_method(run_dirs: list[Path]) -> dict[str, list[list[dict]]]:
     return groups
 
 
-def _mean_se(values: list[float]) -> tuple[float, float]:
-    n = len(values)
-    mean = sum(values) / n
-    se = (sum((v - mean) ** 2 for v in values) / (n - 1)) ** 0.5 / n ** 0.5 if n > 1 else float("nan")
-    return mean, se
-
-
 def _seed_curves(runs: list[list[dict]], key: str, bins: int = 40) -> tuple[list[float], list[float], list[float]]:
     """Per-seed curves binned on frames (each bin: the mean of the seed's logged values in it),
     then mean and standard error over the seeds that logged the bin."""
@@ -92,10 +87,10 @@ def _seed_curves(runs: list[list[dict]], key: str, bins: int = 40) -> tuple[list
             if xv:
                 vals.append(sum(xv) / len(xv))
         if vals:
-            m, se = _mean_se(vals)
+            stats = mean_se(vals)
             xs.append((edges[b] + edges[b + 1]) / 2)
-            means.append(m)
-            ses.append(0.0 if se != se else se)
+            means.append(stats["mean"])
+            ses.append(0.0 if stats["n"] < 2 else stats["se"])
     return xs, means, ses
 
 
@@ -162,8 +157,7 @@ def exploration_summary(run_dirs: list[Path], last_fraction: float = 0.2) -> tup
                 tail = [y for x, y in zip(xs, ys) if x > (1 - last_fraction) * top]
                 if tail:
                     per_key.setdefault(k, []).append(sum(tail) / len(tail))
-        out[label] = {"runs": len(runs), **{k: dict(zip(("mean", "se"), _mean_se(v)), n=len(v))
-                                            for k, v in per_key.items()}}
+        out[label] = {"runs": len(runs), **{k: mean_se(v) for k, v in per_key.items()}}
     keys = [k for k in SUMMARY_KEYS if any(k in v for v in out.values())]
     lines = ["| method | runs | " + " | ".join(keys) + " |", "|---|---:|" + "---:|" * len(keys)]
     for label, v in out.items():

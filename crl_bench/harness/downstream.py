@@ -13,9 +13,9 @@ import time
 from dataclasses import asdict
 from pathlib import Path
 
-import numpy as np
 import torch
 
+from crl_bench.bootstrap import mean_se
 from crl_bench.checkpoint import CheckpointError, load_encoder, load_state, save_state
 from crl_bench.envs.episodes import load_episodes
 from crl_bench.harness.evaluate import COVERAGE_KEYS, METRIC_KEYS, evaluate, make_eval_env, summarize, write_records
@@ -141,7 +141,5 @@ def aggregate(cells: list[dict]) -> dict[str, dict[str, float]]:
     for m in METRIC_KEYS + COVERAGE_KEYS:
         if not cells or any(m not in c for c in cells):
             continue
-        vals = np.array([c[m] for c in cells], dtype=np.float64)
-        se = float(vals.std(ddof=1) / np.sqrt(len(vals))) if len(vals) > 1 else float("nan")
-        out[m] = {"mean": float(vals.mean()), "se": se, "n": int(len(vals))}
+        out[m] = mean_se([c[m] for c in cells])
     return out

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from crl_bench.bootstrap import cluster_members, draw, interval, resample_items
+from crl_bench.bootstrap import cluster_members, draw, interval, mean_se, resample_items
 from crl_bench.probes.tasks import PRIMARY, TaskResult
 
 __all__ = ["FLOOR", "ProbeRow", "aggregate", "bootstrap_gaps", "csv_table", "markdown_table", "results_record",
@@ -73,10 +73,7 @@ def aggregate(rows: list[ProbeRow]) -> dict[str, dict[str, dict[str, dict]]]:
             if not got:
                 continue
             for metric in got[0]:
-                v = np.array([g[metric] for g in got], dtype=np.float64)
-                se = float(v.std(ddof=1) / np.sqrt(len(v))) if len(v) > 1 else float("nan")
-                out.setdefault(method, {}).setdefault(task, {})[metric] = {
-                    "mean": float(v.mean()), "se": se, "n": len(v)}
+                out.setdefault(method, {}).setdefault(task, {})[metric] = mean_se([g[metric] for g in got])
     return out
 
 
