@@ -80,15 +80,16 @@ class Method:
         shuffled rollout (a new shuffle when too few frames are left), or draws with replacement."""
         flat = frames.reshape(-1, *frames.shape[-3:])
         n = min(n, flat.shape[0])
-        order: list[torch.Tensor] = []
+        left = torch.empty(0, dtype=torch.long)  # disjoint: the shuffled indices not drawn yet
 
         def draw() -> torch.Tensor:
-            if getattr(self.cfg, "rep_sampling", "replacement") == "replacement":
+            nonlocal left
+            if self.cfg.rep_sampling == "replacement":
                 idx = torch.randint(0, flat.shape[0], (n,), generator=self.generator)
             else:
-                if not order or len(order[0]) < n:
-                    order[:] = [torch.randperm(flat.shape[0], generator=self.generator)]
-                idx, order[0] = order[0][:n], order[0][n:]
+                if len(left) < n:
+                    left = torch.randperm(flat.shape[0], generator=self.generator)
+                idx, left = left[:n], left[n:]
             return to_float_chw(flat[idx].to(self.device))
 
         return draw

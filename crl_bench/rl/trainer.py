@@ -80,6 +80,7 @@ class PPOTrainer:
                                                  stat=getattr(cfg, "reward_norm_stat", "return_std"))
         self.diagnostics = bool(getattr(cfg, "diagnostics", False)) and intrinsic and method is not None
         self._heldout: torch.Tensor | None = None
+        self._last_arrived: torch.Tensor | None = None
         self.generator = torch.Generator().manual_seed(distributed.worker_seed(cfg.seed))
         if policy is not None:
             distributed.broadcast_module(policy)
@@ -169,11 +170,11 @@ class PPOTrainer:
                            if bool(done.any()) else next_obs["rgb"])
             if diag is not None:
                 diag.step(actions, obs["rgb"], arrived, info, done)
+            if (per_rollout or diag is not None) and bool(done.any()):
+                finals.append((step, done.clone(), info["final_obs"]["rgb"][done].clone()))
             t = time.perf_counter()
-            if per_rollout:  # computed after the rollout (see _rollout_rewards)
+            if per_rollout:  # computed after the rollout (see _rollout_raw_rewards)
                 reward = torch.zeros(self.num_envs)
-                if bool(done.any()):
-                    finals.append((step, done.clone(), info["final_obs"]["rgb"][done].clone()))
             elif intrinsic:  # per step (e.g. counts count visits as they happen); scaled after the rollout
                 raw_steps.append(self.method.intrinsic_reward(arrived, done).float().cpu())
                 reward = torch.zeros(self.num_envs)
@@ -191,9 +192,12 @@ class PPOTrainer:
             for k, v in info["episode"].items():
                 if bool(done.any()):
                     finished.setdefault(k, []).extend(v[done].float().tolist())
+        arrived_all = self._arrived_frames(storage, finals) if per_rollout or diag is not None else None
+        self._last_arrived = arrived_all if diag is not None else None  # read by _reward_diagnostics
         if intrinsic:
             t = time.perf_counter()
-            raw = self._rollout_raw_rewards(storage, finals) if per_rollout else torch.stack(raw_steps)
+            raw = (self._rollout_raw_rewards(arrived_all, storage.dones) if per_rollout
+                   else torch.stack(raw_steps))
             self._write_rewards(storage, raw)
             rewards = raw.mean(dim=1).tolist()
             t_reward += time.perf_counter() - t
@@ -212,12 +216,10 @@ class PPOTrainer:
         return frames
 
     @torch.no_grad()
-    def _rollout_raw_rewards(self, storage: RolloutStorage, finals: list) -> torch.Tensor:
-        """The raw intrinsic rewards (T, N) of a whole rollout, in chunks of frames."""
-        frames = self._arrived_frames(storage, finals)
-        self._last_arrived = frames
+    def _rollout_raw_rewards(self, frames: torch.Tensor, dones: torch.Tensor) -> torch.Tensor:
+        """The raw intrinsic rewards (T, N) of a whole rollout's arrived frames, in chunks."""
         steps, n = frames.shape[:2]
-        flat, dones = frames.reshape(steps * n, *frames.shape[2:]), storage.dones.reshape(-1)
+        flat, dones = frames.reshape(steps * n, *frames.shape[2:]), dones.reshape(-1)
         chunk = max(n, 4 * self.cfg.rep_batch_size)
         return torch.cat([self.method.intrinsic_reward(flat[i: i + chunk], dones[i: i + chunk]).float().cpu()
                           for i in range(0, len(flat), chunk)]).reshape(steps, n)
@@ -232,11 +234,9 @@ class PPOTrainer:
 
     @torch.no_grad()
     def _reward_diagnostics(self, storage: RolloutStorage, reward_mean: float) -> dict[str, float]:
-        """CRL-reward and diversity columns of the diagnostics (see :mod:`crl_bench.diagnostics`)."""
-        frames = getattr(self, "_last_arrived", None)
-        if frames is None:
-            frames = storage.arrived_obs["rgb"]
-        self._last_arrived = None
+        """CRL-reward and diversity columns of the diagnostics (see :mod:`crl_bench.diagnostics`) on
+        the rollout's arrived frames, which :meth:`collect` keeps for this."""
+        frames, self._last_arrived = self._last_arrived, None
         out = {"pixel_diversity": pixel_diversity(frames, seed=self.update_idx)}
         model = simclr_model(self.method)
         if model is None:
