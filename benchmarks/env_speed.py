@@ -43,7 +43,7 @@ import time
 import traceback
 from pathlib import Path
 
-from crl_bench.registry import TASKS  # noqa: E402  (the live task registry)
+from crl_bench.registry import task_id, task_names  # noqa: E402  (the live task registry)
 from crl_bench.scenes.shading import DEFAULT_SHADER, SHADERS
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -165,7 +165,7 @@ t0 = time.perf_counter()
 import torch
 torch.set_num_threads({threads})
 import gymnasium as gym
-import crl_bench
+import crl_bench.envs
 t1 = time.perf_counter()
 env = gym.make({task_id!r}, split={split!r}, house_indices=[{index}], image_size={size}, shader={shader!r})
 t2 = time.perf_counter()
@@ -181,7 +181,7 @@ print("RESULT " + json.dumps(dict(import_s=t1 - t0, make_s=t2 - t1, reset_s=t3 -
 def measure_startup(task: str, split: str, index: int, size: int, torch_threads: int = 1,
                     extra_env: dict | None = None, timeout: float = 600.0, shader: str = DEFAULT_SHADER) -> dict:
     """``import`` / ``gym.make`` / first ``reset`` / first ``step`` seconds in a fresh ``python -c`` process."""
-    code = _STARTUP_CODE.format(threads=torch_threads, task_id=TASKS[task], split=split, index=index, size=size,
+    code = _STARTUP_CODE.format(threads=torch_threads, task_id=task_id(task), split=split, index=index, size=size,
                                shader=shader)
     env = dict(os.environ, **(extra_env or {}))
     t0 = time.perf_counter()
@@ -284,7 +284,7 @@ def _f(x: float | None, nd: int = 1) -> str:
 def format_report(data: dict) -> str:
     """The Markdown report of a result dict (as written by ``--json``)."""
     m, c = data["machine"], data["config"]
-    lines = [f"# env speed: {TASKS[c['task']]} vs raw SAPIEN, house {c['split']}/{c['index']:04d}", ""]
+    lines = [f"# env speed: {task_id(c['task'])} vs raw SAPIEN, house {c['split']}/{c['index']:04d}", ""]
     lines += [f"- date: {m['date']}",
               f"- cpu: {m['cpu']} (nproc {m['nproc']}, usable {m['cpus_usable']}; loadavg at start "
               f"{' '.join(map(str, m['loadavg']))})",
@@ -372,7 +372,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--repeats", type=int, default=1, help="timed runs per loop (raw/env interleaved); median")
     p.add_argument("--split", default="val")
     p.add_argument("--index", type=int, default=3, help="house index within the split")
-    p.add_argument("--task", choices=sorted(TASKS), default="explore")
+    p.add_argument("--task", choices=task_names(), default="explore")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--processes", type=int, default=1, help="also measure with this many worker processes (>1)")
     p.add_argument("--torch-threads", type=int, default=1, help="torch.set_num_threads in the measuring processes")

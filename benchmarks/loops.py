@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 import time
 
-from crl_bench.registry import TASKS
+from crl_bench.registry import task_id
 from crl_bench.scenes.shading import DEFAULT_SHADER
 
 RANDOM_ACTIONS = (1, 2, 3)  # MOVE_FORWARD, TURN_LEFT, TURN_RIGHT
@@ -73,7 +73,8 @@ class RawLoop:
         import numpy as np
         import sapien
 
-        from crl_bench.envs.nav_base import AgentConfig, NavEnv
+        from crl_bench.embodiment import AgentConfig
+        from crl_bench.envs.nav_base import NavEnv
         from crl_bench.scenes.build import add_house_to_sapien_scene
         from crl_bench.scenes.house import generate_house
         from crl_bench.scenes.shading import draws_atlas, use_shader
@@ -139,10 +140,10 @@ class EnvLoop:
         import gymnasium as gym
         import numpy as np
 
-        import crl_bench  # noqa: F401  (registers the tasks)
+        import crl_bench.envs  # noqa: F401  (registers the tasks)
 
         t0 = time.perf_counter()
-        self.env = gym.make(TASKS[task], split=split, house_indices=[index], image_size=size, shader=shader)
+        self.env = gym.make(task_id(task), split=split, house_indices=[index], image_size=size, shader=shader)
         t1 = time.perf_counter()
         obs, _ = self.env.reset(seed=seed)
         self.make_s, self.reset_s = t1 - t0, time.perf_counter() - t1

@@ -35,10 +35,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import publish, stamp  # noqa: E402
 
 import crl_bench.envs  # noqa: E402,F401  (registers the tasks)
-from crl_bench.envs.nav_base import MOVE_FORWARD, STOP, TURN_LEFT, TURN_RIGHT  # noqa: E402
+from crl_bench.embodiment import MOVE_FORWARD, STOP, TURN_LEFT, TURN_RIGHT  # noqa: E402
 from crl_bench.models.policy import run_rnn_over_episodes  # noqa: E402
 from crl_bench.profiles import DOWNSTREAM_PROFILES  # noqa: E402
-from crl_bench.registry import GOAL_TASKS, task_id  # noqa: E402
+from crl_bench.registry import task_id, task_names  # noqa: E402
+from crl_bench.scenes.goal_fields import candidate_limit  # noqa: E402
 
 
 def _stretch_loop(rnn, x, state0, starts):
@@ -84,7 +85,7 @@ def bench_env(task: str, steps: int) -> dict:
         goals = [base.sample_goal(house, grid, rng) for _ in range(50)]
         cells = [base.goal_cells(house, grid, g) for g in goals if g is not None]
         times = {}
-        for name, limit in (("full", None), ("limited", base._candidate_limit())):
+        for name, limit in (("full", None), ("limited", candidate_limit(base.schedule.distance_range))):
             t = time.perf_counter()
             for c in cells:
                 grid.distance_field(c, limit=limit)
@@ -122,7 +123,7 @@ def bench_lstm(hidden: int, num_steps: int, batch: int, repeats: int) -> list[di
 
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--tasks", nargs="+", default=list(GOAL_TASKS), help="goal tasks to time resets of")
+    ap.add_argument("--tasks", nargs="+", default=list(task_names(goal=True)), help="goal tasks to time resets of")
     ap.add_argument("--steps", type=int, default=300, help="timed STOP+reset pairs (and moves) per task")
     ap.add_argument("--hidden", type=int, nargs="+", default=[256, 512], help="LSTM hidden sizes")
     ap.add_argument("--rollout", type=int, nargs=2, default=[64, 1], metavar=("T", "B"),

@@ -19,8 +19,20 @@ def doctor() -> int:
     return 0 if ok else 1
 
 
+def _logged_episode(spec: str) -> dict:
+    """The record ``FILE:EPISODE_ID`` of an ``episodes.jsonl``; a named error when it is missing."""
+    path, _, episode_id = spec.rpartition(":")
+    if not Path(path).is_file():
+        raise FileNotFoundError(f"--episode {spec!r}: no file {path!r} (an episodes.jsonl of crl-bench evaluate --out)")
+    for line in Path(path).read_text().splitlines():
+        record = json.loads(line)
+        if record.get("episode_id") == episode_id:
+            return record
+    raise ValueError(f"--episode {spec!r}: no episode {episode_id!r} in {path}")
+
+
 def scene(split: str = "val", index: int = 3, out: Path = Path("runs/scene"), task: str = "objectnav",
-          episode: int = 0) -> int:
+          episode: str = "0", export: Path | None = None) -> int:
     """Write a top-down map (rooms, objects, an episode's shortest path) and a first-person frame.
 
     Args:
@@ -28,7 +40,11 @@ def scene(split: str = "val", index: int = 3, out: Path = Path("runs/scene"), ta
         index: house index within the split.
         out: output directory (``topdown.png``, ``first_person.png``).
         task: task whose fixed episodes are shown (pointnav, objectnav, imagenav).
-        episode: which of that house's episodes to draw.
+        episode: which of that house's episodes to draw (an index), or ``FILE:EPISODE_ID``: a logged
+            episode of an ``episodes.jsonl`` (``crl-bench evaluate --out``, a run's cells) drawn with
+            the agent's trajectory (its task, split and house come from the record).
+        export: also write the house as glTF binary (``.glb``: walls, floors, furniture, colours) for
+            any viewer or another simulator.
     """
     import gymnasium as gym
     from PIL import Image
@@ -38,6 +54,15 @@ def scene(split: str = "val", index: int = 3, out: Path = Path("runs/scene"), ta
     from crl_bench.scenes.house import check_split, generate_house
     from crl_bench.scenes.topdown import draw_topdown
 
+    if export is not None and export.suffix.lower() != ".glb":
+        raise ValueError(f"--export writes glTF binary: give a .glb path, got {str(export)!r}")
+    logged = None
+    if ":" in episode:
+        logged = _logged_episode(episode)
+        task, split = logged["task"], logged["split"]
+        index = int(logged["episode_id"].split("-")[2])
+    elif not episode.isdigit():
+        raise ValueError(f"--episode takes an index or FILE:EPISODE_ID, got {episode!r}")
     check_split(split, index)
     cls = task_class(task)
     house = generate_house(split, index, cls.HOUSE_CONFIG)
@@ -46,10 +71,19 @@ def scene(split: str = "val", index: int = 3, out: Path = Path("runs/scene"), ta
     if split != "pretrain":
         eps = load_episodes(cls.TASK_NAME, split)
         mine = [i for i, e in enumerate(eps) if e.house_index == index]
-        if mine:
-            ep_index = mine[min(episode, len(mine) - 1)]
-            ep = eps[ep_index]
-    draw_topdown(house, out / "topdown.png", ep, cls.AGENT_RADIUS)
+        if logged is not None:
+            ep_index = next((i for i in mine if eps[i].episode_id == logged["episode_id"]), None)
+            if ep_index is None:
+                raise ValueError(f"episode {logged['episode_id']} is not in tasks/{task}/{split}.json")
+        elif mine:
+            ep_index = mine[min(int(episode), len(mine) - 1)]
+        ep = eps[ep_index] if ep_index is not None else None
+    draw_topdown(house, out / "topdown.png", ep, cls.AGENT_RADIUS,
+                 trajectory=logged["positions"] if logged is not None else None)
+    if export is not None:
+        from crl_bench.scenes.export import export_glb
+
+        print(f"wrote {export_glb(house, export)}")
     if ep_index is not None:
         env = gym.make(task_id(task), split=split)
         obs, _ = env.reset(options={"episode_index": ep_index})
@@ -64,18 +98,18 @@ def scene(split: str = "val", index: int = 3, out: Path = Path("runs/scene"), ta
     return 0
 
 
-def episodes(task: Literal["pointnav", "objectnav", "imagenav", "explore", "all"] = "all",
+def episodes(task: str = "all",
              split: Literal["train", "val", "test", "all"] = "all") -> int:
     """Regenerate the committed fixed episode sets under ``tasks/``.
 
     Args:
-        task: which task's sets to regenerate.
+        task: which task's sets to regenerate (a registered task's short name, or all).
         split: which split's sets to regenerate.
     """
     from crl_bench.envs.episodes import EPISODE_SET_SIZES, write_episode_set
-    from crl_bench.registry import EPISODE_TASKS, task_class
+    from crl_bench.registry import task_class, task_names
 
-    for t in EPISODE_TASKS if task == "all" else (task,):
+    for t in task_names() if task == "all" else (task,):
         for s in EPISODE_SET_SIZES if split == "all" else (split,):
             path = write_episode_set(task_class(t), s)
             print(f"wrote {path}")
@@ -84,7 +118,8 @@ def episodes(task: Literal["pointnav", "objectnav", "imagenav", "explore", "all"
 
 def evaluate(task: str = "objectnav", agent: Literal["oracle", "random"] = "oracle", split: str = "val",
              episodes: int | None = None, seed: int = 0, out: Path | None = None,
-             profile: Literal["smoke", "small", "paper"] | None = None) -> int:
+             profile: Literal["smoke", "small", "paper"] | None = None, video: Path | None = None,
+             videos: int = 3) -> int:
     """Evaluate the oracle or a random agent on a task's fixed episodes; print the mean metrics.
 
     Args:
@@ -96,11 +131,15 @@ def evaluate(task: str = "objectnav", agent: Literal["oracle", "random"] = "orac
         out: directory for ``episodes.jsonl`` and ``summary.json``.
         profile: evaluate on exactly the episodes (split, selection, step limit, image size) that
             this downstream profile's cells are evaluated on (overrides split and episodes).
+        video: directory for MP4s of the first ``videos`` episodes (the agent's view beside the
+            top-down map with the path, the goal and the metrics).
+        videos: how many episodes ``video`` records.
     """
     from crl_bench.harness.evaluate import OracleAgent, RandomAgent, make_eval_env, summarize, write_records
+    from crl_bench.registry import task_info
 
-    if agent == "oracle" and task == "explore":
-        raise ValueError("the explore task has no goal, so no oracle; use --agent random")
+    if agent == "oracle" and not task_info(task).has_goal:
+        raise ValueError(f"the {task} task has no goal, so no oracle; use --agent random")
     env_kwargs, indices = {}, None
     if profile is not None:
         from crl_bench.harness.downstream import eval_episode_indices
@@ -112,16 +151,18 @@ def evaluate(task: str = "objectnav", agent: Literal["oracle", "random"] = "orac
     env = make_eval_env(task, split, **env_kwargs)
     ag = OracleAgent(env) if agent == "oracle" else RandomAgent(seed=seed)
     if indices is None:
-        n = len(env.unwrapped._fixed) if episodes is None else min(episodes, len(env.unwrapped._fixed))
+        n = len(env.unwrapped.fixed_episodes) if episodes is None else min(episodes, len(env.unwrapped.fixed_episodes))
         indices = list(range(n))
     n = len(indices)
     from crl_bench.harness.evaluate import evaluate as run_eval
 
-    records = run_eval(env, ag, indices, seed=seed)
+    records = run_eval(env, ag, indices, seed=seed, video_dir=video, videos=videos)
     summary = summarize(records)
     print("| task | agent | split | episodes | " + " | ".join(summary) + " |")
     print("|---|---|---|---|" + "---|" * len(summary))
     print(f"| {task} | {agent} | {split} | {n} | " + " | ".join(f"{v:.3f}" for v in summary.values()) + " |")
+    if video is not None:
+        print(f"wrote {min(videos, n)} video(s) to {video}")
     if out is not None:
         write_records(records, out / "episodes.jsonl")
         (out / "summary.json").write_text(json.dumps({"task": task, "agent": agent, "split": split,
@@ -196,7 +237,7 @@ def run(method: list[str] = ["crl"], task: list[str] = ["objectnav"],  # noqa: B
         profile: Literal["smoke", "small", "paper"] = "small", seeds: int | None = None,
         encoder: Path | None = None, out: Path = Path("runs/run"), no_freeze: bool = False,
         weights: str | None = None, image_size: int | None = None, pretrain_seeds: int = 1,
-        probe_data: Path | None = None) -> int:
+        probe_data: Path | None = None, video: int = 0) -> int:
     """Pretrain (or reuse) encoders, train frozen-encoder agents over seeds, print the paper's table.
 
     With ``--task probe`` (the paper's Table 3) each method's encoders are probed instead of trained
@@ -218,12 +259,14 @@ def run(method: list[str] = ["crl"], task: list[str] = ["objectnav"],  # noqa: B
             cells' encoder; seed k > 0: pretrain/<method>-<profile>-s<k>, pretrained when missing).
         probe_data: task probe: probe data directory (default <out>/probe_data, built with
             crl-bench probe-data's defaults at the encoders' input size when missing).
+        video: MP4s of the first N test episodes of each cell evaluated now, in
+            cells/<method>/<task>/seed<k>/videos/ (the agent's view beside the map, path, goal, metrics).
     """
     from crl_bench.harness.run import run as run_grid
     from crl_bench.rl.distributed import context
 
     table = run_grid(method, task, profile, seeds, encoder, out, freeze=not no_freeze, weights=weights,
-                     image_size=image_size, pretrain_seeds=pretrain_seeds, probe_data=probe_data)
+                     image_size=image_size, pretrain_seeds=pretrain_seeds, probe_data=probe_data, videos=video)
     if context().is_main:  # under torchrun, rank 0 reports
         print(table)
         wrote = (["results.md", "results.csv", "results.json", "training_curves.png"]
@@ -339,7 +382,7 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``crl-bench`` console script."""
     try:
         rc = tyro.extras.subcommand_cli_from_dict(COMMANDS, args=argv)
-    except ValueError as e:  # bad input: a clear message, no traceback
+    except (ValueError, FileNotFoundError) as e:  # bad input: a clear message, no traceback
         print(f"crl-bench: error: {e}", file=sys.stderr)
         return 2
     return int(rc or 0)

@@ -129,7 +129,7 @@ def render_heldout_frames(image_size: int, houses: int = 8, per_house: int = 8, 
     arguments, same frames."""
     import gymnasium as gym
 
-    import crl_bench  # noqa: F401  (registers the tasks)
+    import crl_bench.envs  # noqa: F401  (registers the tasks)
 
     kwargs = {"shader": shader} if shader is not None else {}
     rng = np.random.default_rng(seed)

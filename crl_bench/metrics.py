@@ -12,6 +12,13 @@ from __future__ import annotations
 
 import torch
 
+GOAL_METRICS = ("success", "spl", "softspl", "distance_to_goal")
+"""The metrics of a goal task (habitat's measures), in table order."""
+COVERAGE_METRICS = ("tiles_visited",)
+"""The metric of an exploration task: distinct floor tiles visited in the episode."""
+TILE_SIZE = 0.1
+"""Side (m) of the floor tiles that coverage counts."""
+
 
 def success(called_stop: torch.Tensor, distance_to_goal: torch.Tensor, success_distance: float) -> torch.Tensor:
     """Bool tensor: STOP called while strictly closer than ``success_distance``."""
@@ -29,6 +36,6 @@ def softspl(distance_to_goal: torch.Tensor, start_distance: torch.Tensor, path_l
     return progress * start_distance / torch.maximum(start_distance, path_length)
 
 
-def tile_index(xy: torch.Tensor, tile_size: float = 0.1) -> torch.Tensor:
+def tile_index(xy: torch.Tensor, tile_size: float = TILE_SIZE) -> torch.Tensor:
     """Integer tile coordinates (..., 2) of positions, rounding to the nearest ``tile_size``."""
     return torch.round(xy / tile_size).long()

@@ -19,11 +19,10 @@ from crl_bench.methods import method_class
 from crl_bench.models.encoders import make_encoder
 from crl_bench.models.policy import ActorCritic
 from crl_bench.profiles import PretrainConfig
+from crl_bench.registry import task_info
 from crl_bench.rl import distributed
 from crl_bench.rl.trainer import PPOTrainer, resolve_device
 
-GOAL_KEY = {"pointnav": "pointgoal_with_gps_compass", "objectnav": "objectgoal", "imagenav": "imagegoal",
-            "explore": None}
 """The goal observation each task's policy consumes."""
 
 
@@ -55,7 +54,8 @@ def run_pretraining(cfg: PretrainConfig, out: Path, resume: bool = False, weight
     task = getattr(cls, "task", cfg.task)
     split = "train" if cls.kind == "downstream" else cfg.split
     env_kwargs = {"max_episode_steps": cfg.max_episode_steps, "image_size": cfg.image_size}
-    if task != "explore":
+    info = task_info(task)
+    if info.has_goal:
         env_kwargs["episodes"] = "random"  # downstream training draws fresh episodes in the train houses
     else:  # the exploration schedule: houses kept for cfg.house_steps steps, STOP as cfg says
         env_kwargs.update(min_steps_per_house=cfg.house_steps, stop_ends_episode=cfg.stop_ends_episode)
@@ -65,7 +65,7 @@ def run_pretraining(cfg: PretrainConfig, out: Path, resume: bool = False, weight
         policy = None
         if cls.uses_policy:
             enc_name = cfg.encoder if cls.kind == "downstream" else cfg.policy_encoder
-            policy = ActorCritic(make_encoder(enc_name, cfg.image_size), GOAL_KEY[task],
+            policy = ActorCritic(make_encoder(enc_name, cfg.image_size), info.goal_key,
                                  hidden_size=cfg.hidden_size).to(device)
             if cls.kind == "downstream":
                 method.policy = policy

@@ -1,37 +1,79 @@
-"""Small registries: one obvious place per concept (tests iterate over them).
+"""The task registry, built from the registered ``CRL-`` envs: one obvious place for the tasks.
 
-- tasks: short name -> gym id (the task classes register themselves with ManiSkill/gymnasium)
+Each task is one file under ``crl_bench/envs/`` whose class (registered with ManiSkill's
+``@register_env("CRL-<Name>-v0")``) declares what the harness needs: ``TASK_NAME`` (the short name
+the CLI and harness use), ``GOAL_KEY`` (its goal observation), ``HAS_GOAL``, ``METRICS`` and
+``TABLE_ORDER``. Adding a task is adding such a file (and importing it in ``crl_bench/envs``);
+every list of tasks (CLI choices, harness, tables, tests) comes from :func:`tasks`.
+
+Building the registry imports ``crl_bench.envs`` (ManiSkill, SAPIEN) on first use, never at import.
 """
 
 from __future__ import annotations
 
-TASKS = {
-    "explore": "CRL-Explore-v0",
-    "pointnav": "CRL-PointNav-v0",
-    "objectnav": "CRL-ObjectNav-v0",
-    "imagenav": "CRL-ImageNav-v0",
-}
-"""Short task names used by the CLI and harness -> registered gym ids."""
+import functools
+from dataclasses import dataclass
 
-GOAL_TASKS = ("pointnav", "objectnav", "imagenav")
-"""Tasks with a goal, metrics and an oracle."""
-EPISODE_TASKS = GOAL_TASKS + ("explore",)
-"""Tasks with committed fixed episode sets (``tasks/<task>/<split>.json``)."""
+TASK_PREFIX = "CRL-"
+"""Gym ids of crl-bench tasks start with this."""
 
 
-def task_id(name: str) -> str:
-    """Gym id of a short task name (a gym id is passed through); ValueError naming valid choices."""
-    if name in TASKS.values():
-        return name
-    if name not in TASKS:
-        raise ValueError(f"unknown task {name!r}; valid tasks: {', '.join(TASKS)}")
-    return TASKS[name]
+@dataclass(frozen=True)
+class TaskInfo:
+    """A registered task: its short name, gym id and env class (whose attributes describe it)."""
+
+    name: str
+    gym_id: str
+    cls: type
+
+    @property
+    def goal_key(self) -> str | None:
+        return self.cls.GOAL_KEY
+
+    @property
+    def has_goal(self) -> bool:
+        return bool(self.cls.HAS_GOAL)
+
+    @property
+    def metrics(self) -> tuple[str, ...]:
+        return tuple(self.cls.METRICS)
 
 
-def task_class(name: str):
-    """The env class of a task."""
+@functools.cache
+def tasks() -> dict[str, TaskInfo]:
+    """Every registered crl-bench task, ``{short name: TaskInfo}``, in table order."""
     from mani_skill.utils.registration import REGISTERED_ENVS
 
     import crl_bench.envs  # noqa: F401  (registration)
+    from crl_bench.envs.nav_base import NavEnv
 
-    return REGISTERED_ENVS[task_id(name)].cls
+    found = [TaskInfo(spec.cls.TASK_NAME, uid, spec.cls) for uid, spec in REGISTERED_ENVS.items()
+             if uid.startswith(TASK_PREFIX) and isinstance(spec.cls, type) and issubclass(spec.cls, NavEnv)]
+    names = [t.name for t in found]
+    if len(set(names)) != len(names):
+        raise RuntimeError(f"two registered tasks share a TASK_NAME: {sorted(names)}")
+    return {t.name: t for t in sorted(found, key=lambda t: (t.cls.TABLE_ORDER, t.name))}
+
+
+def task_names(goal: bool | None = None) -> tuple[str, ...]:
+    """Short names of the registered tasks (``goal=True``: with a goal; ``False``: without)."""
+    return tuple(n for n, t in tasks().items() if goal is None or t.has_goal == goal)
+
+
+def task_info(name: str) -> TaskInfo:
+    """The :class:`TaskInfo` of a short name or gym id; ValueError naming the valid tasks."""
+    reg = tasks()
+    for t in reg.values():
+        if name in (t.name, t.gym_id):
+            return t
+    raise ValueError(f"unknown task {name!r}; valid tasks: {', '.join(reg)}")
+
+
+def task_id(name: str) -> str:
+    """Gym id of a short task name (a gym id is passed through)."""
+    return task_info(name).gym_id
+
+
+def task_class(name: str) -> type:
+    """The env class of a task."""
+    return task_info(name).cls

@@ -16,6 +16,16 @@ mesa_ok() {
   [ -n "$v" ] && dpkg --compare-versions "$v" ge 24.3
 }
 
+debian_mirror() {
+  # The first Debian archive URI in the apt sources (one-line or deb822 .sources), not the security one.
+  local uri
+  uri=$( { grep -hsE '^[[:space:]]*deb[[:space:]]' /etc/apt/sources.list /etc/apt/sources.list.d/*.list \
+             | grep -v 'security' | sed -E 's/^[[:space:]]*deb[[:space:]]+(\[[^]]*\][[:space:]]+)?([^[:space:]]+).*/\2/';
+           grep -hsE '^URIs:' /etc/apt/sources.list.d/*.sources | grep -v 'security' | awk '{print $2}'; } \
+         | grep -m1 -E '^(https?|file)://' || true)
+  echo "${uri:-http://deb.debian.org/debian}"
+}
+
 install_renderer() {
   if ! command -v apt-get >/dev/null 2>&1; then
     echo "setup: no apt-get; install Mesa's Vulkan drivers >= 24.3 (lavapipe) by hand" >&2
@@ -30,7 +40,11 @@ install_renderer() {
   if [ "${VERSION_CODENAME:-}" = "bookworm" ]; then
     # Debian 12 ships Mesa 22.3, too old for SAPIEN: take 25.x from bookworm-backports.
     if ! grep -rqs "bookworm-backports" /etc/apt/sources.list /etc/apt/sources.list.d/; then
-      echo "deb http://deb.debian.org/debian bookworm-backports main" | $SUDO tee /etc/apt/sources.list.d/bookworm-backports.list >/dev/null
+      # the machine's own Debian mirror (a local mirror stays in use), deb.debian.org if none is named
+      local mirror
+      mirror=$(debian_mirror)
+      echo "setup: adding bookworm-backports from $mirror"
+      echo "deb $mirror bookworm-backports main" | $SUDO tee /etc/apt/sources.list.d/bookworm-backports.list >/dev/null
     fi
     $SUDO apt-get update -q
     # (EGL + llvmpipe: MiniWorld's headless OpenGL, the peer simulator of benchmarks/env_speed.py)
@@ -48,5 +62,6 @@ install_renderer() {
 
 install_renderer
 PY=${PYTHON:-python3}
-$PY -m pip install -q -e ".[test]"
+# exact versions from constraints.txt (the tested set); pyproject.toml itself keeps ranges
+$PY -m pip install -q -e ".[test]" -c constraints.txt
 crl-bench doctor

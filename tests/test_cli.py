@@ -43,3 +43,26 @@ def test_pretrain_under_torchrun_two_workers(tmp_path):
     assert (out / "encoder" / "encoder.safetensors").is_file()
     rows = list(csv.DictReader((out / "metrics.csv").open()))
     assert [int(r["frames"]) for r in rows] == [32, 64]  # 16 steps x 1 env x 2 workers per update
+
+
+def test_evaluate_writes_videos_and_scene_draws_a_logged_episode(tmp_path):
+    out, videos = tmp_path / "eval", tmp_path / "videos"
+    assert main(["evaluate", "--task", "objectnav", "--agent", "oracle", "--split", "val", "--episodes", "2",
+                 "--out", str(out), "--video", str(videos), "--videos", "1"]) == 0
+    records = [json.loads(line) for line in open(out / "episodes.jsonl")]
+    mp4s = sorted(videos.glob("*.mp4"))
+    assert [p.stem for p in mp4s] == [records[0]["episode_id"]] and mp4s[0].stat().st_size > 1000
+    import imageio.v2 as imageio
+
+    frames = imageio.mimread(mp4s[0], memtest=False)
+    assert len(frames) == records[0]["steps"] + 1  # the start, then one frame per step
+    scene_dir = tmp_path / "scene"
+    spec = f"{out / 'episodes.jsonl'}:{records[0]['episode_id']}"
+    assert main(["scene", "--episode", spec, "--out", str(scene_dir), "--export", str(tmp_path / "h.glb")]) == 0
+    assert (scene_dir / "topdown.png").stat().st_size > 0
+    import trimesh
+
+    house = trimesh.load(tmp_path / "h.glb")
+    assert len(house.geometry) > 10 and house.bounds[1][1] > 2.0  # y-up: walls reach up
+    assert main(["scene", "--episode", f"{out / 'episodes.jsonl'}:nope", "--out", str(scene_dir)]) == 2
+    assert main(["scene", "--export", str(tmp_path / "h.obj"), "--out", str(scene_dir)]) == 2

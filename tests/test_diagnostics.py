@@ -10,7 +10,7 @@ import numpy as np
 import torch
 
 from crl_bench.diagnostics import HELDOUT_FILE, RolloutDiagnostics, pixel_diversity, reward_profile
-from crl_bench.envs.nav_base import ACTION_NAMES
+from crl_bench.embodiment import ACTION_NAMES
 from crl_bench.methods import method_class
 from crl_bench.pretrain import run_pretraining
 from crl_bench.profiles import get_profile

@@ -23,6 +23,7 @@ import torch
 from mani_skill.utils.registration import register_env
 
 from crl_bench.envs.nav_base import NavEnv
+from crl_bench.metrics import COVERAGE_METRICS
 
 COVERAGE_REWARD = 0.1
 """Downstream reward per newly visited 0.1 m tile (a 0.25 m step forward visits 2-3)."""
@@ -33,6 +34,9 @@ class ExploreEnv(NavEnv):
     """Reward-free exploration (see the module task sheet)."""
 
     TASK_NAME = "explore"
+    METRICS = COVERAGE_METRICS
+    TASK_STATE = ("prev_tiles",)
+    TABLE_ORDER = 3
     DEFAULT_SPLIT = "pretrain"
     DEFAULT_EPISODES = "random"
     HAS_GOAL = False

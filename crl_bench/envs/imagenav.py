@@ -20,7 +20,8 @@ import numpy as np
 import torch
 from mani_skill.utils.registration import register_env
 
-from crl_bench.envs.nav_base import NavEnv, point_goal_cells, random_point_goal
+from crl_bench.envs.nav_base import NavEnv
+from crl_bench.envs.pointnav import point_goal_cells, random_point_goal
 
 
 @register_env("CRL-ImageNav-v0", max_episode_steps=500)
@@ -28,6 +29,9 @@ class ImageNavEnv(NavEnv):
     """Image-goal navigation (see the module task sheet)."""
 
     TASK_NAME = "imagenav"
+    GOAL_KEY = "imagegoal"
+    TASK_STATE = ("goal_image",)
+    TABLE_ORDER = 0
     SUCCESS_DISTANCE = 1.0
     SLACK_REWARD = -1e-3
     EPISODE_DISTANCE_RANGE = (1.5, 15.0)

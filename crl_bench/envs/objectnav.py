@@ -63,6 +63,9 @@ class ObjectNavEnv(NavEnv):
     """Object-goal navigation (see the module task sheet)."""
 
     TASK_NAME = "objectnav"
+    GOAL_KEY = "objectgoal"
+    TASK_STATE = ("goal_category",)
+    TABLE_ORDER = 1
     SUCCESS_DISTANCE = 0.1
     SLACK_REWARD = -1e-3
     EPISODE_DISTANCE_RANGE = (1.0, 15.0)

@@ -20,7 +20,19 @@ import numpy as np
 import torch
 from mani_skill.utils.registration import register_env
 
-from crl_bench.envs.nav_base import NavEnv, point_goal_cells, random_point_goal
+from crl_bench.envs.nav_base import NavEnv
+
+
+def random_point_goal(grid, rng) -> dict:
+    """A goal at the centre of a uniformly drawn navigable cell (PointNav and ImageNav)."""
+    cells = np.argwhere(grid.nav)
+    xy = grid.to_world(cells[rng.integers(len(cells))])
+    return {"position": [round(float(xy[0]), 3), round(float(xy[1]), 3)]}
+
+
+def point_goal_cells(grid, goal: dict) -> np.ndarray:
+    """The single grid cell (1, 2) of a goal position."""
+    return grid.to_cell(np.asarray(goal["position"]))[None, :]
 
 
 @register_env("CRL-PointNav-v0", max_episode_steps=500)
@@ -28,6 +40,9 @@ class PointNavEnv(NavEnv):
     """Point-goal navigation (see the module task sheet)."""
 
     TASK_NAME = "pointnav"
+    GOAL_KEY = "pointgoal_with_gps_compass"
+    TASK_STATE = ("goal_position",)
+    TABLE_ORDER = 2
     SUCCESS_DISTANCE = 0.2
     EPISODE_DISTANCE_RANGE = (1.5, 15.0)
 

@@ -68,7 +68,7 @@ def make_worker_env(env_id: str, env_kwargs: dict, lp_threads: int | None = None
     torch.set_num_threads(1)
     from mani_skill.utils.wrappers.gymnasium import CPUGymWrapper
 
-    import crl_bench  # noqa: F401  (registers the tasks in a fresh process)
+    import crl_bench.envs  # noqa: F401  (registers the tasks in a fresh process)
 
     gc.freeze()  # the worker's own process: nothing imported so far is garbage
     return CPUGymWrapper(gym.make(env_id, num_envs=1, sim_backend="physx_cpu", **env_kwargs))
@@ -369,7 +369,7 @@ def make_vector_env(task: str, num_envs: int, seed: int = 0, backend: str = "aut
     else:
         from mani_skill.vector.wrappers.gymnasium import ManiSkillVectorEnv
 
-        import crl_bench  # noqa: F401  (registration)
+        import crl_bench.envs  # noqa: F401  (registration)
 
         sim = "physx_cuda" if backend == "gpu" else "physx_cpu"
         base = gym.make(env_id, num_envs=num_envs, sim_backend=sim, **env_kwargs)

@@ -15,20 +15,22 @@ from pathlib import Path
 
 import torch
 
-from crl_bench.bootstrap import mean_se
 from crl_bench.checkpoint import CheckpointError, load_encoder, load_state, save_state
 from crl_bench.envs.episodes import load_episodes
-from crl_bench.harness.evaluate import COVERAGE_KEYS, METRIC_KEYS, evaluate, make_eval_env, summarize, write_records
+from crl_bench.harness.evaluate import evaluate, make_eval_env, summarize, write_records
 from crl_bench.models.encoders import make_encoder
 from crl_bench.models.policy import ActorCritic
-from crl_bench.pretrain import GOAL_KEY, set_learner_threads
+from crl_bench.pretrain import set_learner_threads
 from crl_bench.profiles import DownstreamConfig
-from crl_bench.registry import task_class
+from crl_bench.registry import task_class, task_names
 from crl_bench.rl import distributed
 from crl_bench.rl.trainer import PPOTrainer, resolve_device
 
-DOWNSTREAM_TASKS = ("imagenav", "objectnav", "pointnav", "explore")
-"""Tasks a downstream agent is trained and evaluated on (``explore``: coverage reward and metric)."""
+
+def downstream_tasks() -> tuple[str, ...]:
+    """Tasks a downstream agent is trained and evaluated on: every registered task (one without a
+    goal, ``explore``, trains on its coverage reward and reports coverage)."""
+    return task_names()
 
 
 class PolicyAgent:
@@ -72,7 +74,7 @@ def build_policy(cfg: DownstreamConfig, encoder_dir: Path | None) -> ActorCritic
                 f"encoder {encoder_dir} was trained on {manifest['input_size']}px images but task "
                 f"{cfg.task} runs at {cfg.image_size}px: pretrain with the same profile or pass --image-size")
         freeze = cfg.freeze_encoder
-    return ActorCritic(encoder, GOAL_KEY[cfg.task], hidden_size=cfg.hidden_size, freeze_encoder=freeze,
+    return ActorCritic(encoder, task_class(cfg.task).GOAL_KEY, hidden_size=cfg.hidden_size, freeze_encoder=freeze,
                        stop_logit_init=cfg.stop_logit_init, visual_input=cfg.visual_input)
 
 
@@ -84,8 +86,10 @@ def eval_episode_indices(cfg: DownstreamConfig) -> list[int]:
     return idx if cfg.eval_episodes is None else idx[: cfg.eval_episodes]
 
 
-def run_cell(cfg: DownstreamConfig, encoder_dir: Path | None, cell_dir: Path, progress: bool = True) -> dict:
-    """Train (resuming if interrupted) and evaluate one seed; returns the cell's results."""
+def run_cell(cfg: DownstreamConfig, encoder_dir: Path | None, cell_dir: Path, progress: bool = True,
+             videos: int = 0) -> dict:
+    """Train (resuming if interrupted) and evaluate one seed; returns the cell's results. ``videos``:
+    MP4s of the first N evaluated episodes in ``cell_dir/videos/`` (cells evaluated now)."""
     from crl_bench.envs.vector import make_vector_env
 
     cell_dir = Path(cell_dir)
@@ -120,7 +124,7 @@ def run_cell(cfg: DownstreamConfig, encoder_dir: Path | None, cell_dir: Path, pr
     env = make_eval_env(cfg.task, cfg.eval_split, image_size=cfg.image_size, max_episode_steps=cfg.max_episode_steps)
     try:
         records = evaluate(env, PolicyAgent(policy, seed=cfg.seed), eval_episode_indices(cfg), seed=cfg.seed,
-                           progress=progress)
+                           progress=progress, video_dir=cell_dir / "videos" if videos else None, videos=videos)
     finally:
         env.close()
     write_records(records, cell_dir / "episodes.jsonl")
@@ -135,11 +139,3 @@ def run_cell(cfg: DownstreamConfig, encoder_dir: Path | None, cell_dir: Path, pr
     return results
 
 
-def aggregate(cells: list[dict]) -> dict[str, dict[str, float]]:
-    """Mean and standard error over seeds of each metric the cells report: ``{metric: {mean, se, n}}``."""
-    out = {}
-    for m in METRIC_KEYS + COVERAGE_KEYS:
-        if not cells or any(m not in c for c in cells):
-            continue
-        out[m] = mean_se([c[m] for c in cells])
-    return out

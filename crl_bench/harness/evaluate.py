@@ -19,17 +19,18 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from crl_bench.registry import task_id
+from crl_bench.metrics import COVERAGE_METRICS, GOAL_METRICS
+from crl_bench.registry import task_id, task_info
 
-METRIC_KEYS = ("success", "spl", "softspl", "distance_to_goal")
+METRIC_KEYS = GOAL_METRICS
 """The metrics of the goal tasks (habitat's measures), in table order."""
-COVERAGE_KEYS = ("tiles_visited",)
+COVERAGE_KEYS = COVERAGE_METRICS
 """The metric of the exploration task: distinct 0.1 m floor tiles visited in the episode."""
 
 
 def metric_keys(task: str) -> tuple[str, ...]:
-    """The metrics a task reports: coverage for ``explore``, habitat's measures otherwise."""
-    return COVERAGE_KEYS if task == "explore" else METRIC_KEYS
+    """The metrics a task reports (its class's ``METRICS``)."""
+    return task_info(task).metrics
 
 
 class Agent(Protocol):
@@ -91,43 +92,56 @@ def _unbatch(obs: dict) -> dict:
 
 
 def evaluate(env: gym.Env, agent: Agent, episode_indices=None, seed: int = 0,
-             progress: bool = True) -> list[EpisodeRecord]:
-    """Run ``agent`` on fixed episodes of a single-env task (all of them by default)."""
+             progress: bool = True, video_dir: Path | None = None, videos: int = 0) -> list[EpisodeRecord]:
+    """Run ``agent`` on fixed episodes of a single-env task (all of them by default); with
+    ``video_dir``, write ``<episode_id>.mp4`` of the first ``videos`` episodes there (the agent's
+    view beside the map with the path, goal and metrics: :func:`crl_bench.envs.render.video_frames`)."""
     base = env.unwrapped
     if base.num_envs != 1:
         raise ValueError(f"evaluate() runs one env; got num_envs={base.num_envs}")
-    if base._fixed is None:
+    if base.fixed_episodes is None:
         raise ValueError("evaluate() needs the fixed episode set (episodes='fixed')")
     if episode_indices is None:
-        episode_indices = range(len(base._fixed))
+        episode_indices = range(len(base.fixed_episodes))
     # every episode loads its house, and ManiSkill runs a full gc.collect() on each load: keep the
     # objects alive now (the learner's models, the modules) out of it for the loop
     freeze = gc.get_freeze_count() == 0
     if freeze:
         gc.freeze()
     try:
-        return _run_episodes(env, agent, list(episode_indices), seed, progress)
+        return _run_episodes(env, agent, list(episode_indices), seed, progress,
+                             Path(video_dir) if video_dir is not None else None, videos)
     finally:
         if freeze:
             gc.unfreeze()
 
 
-def _run_episodes(env: gym.Env, agent: Agent, episode_indices: list, seed: int, progress: bool) -> list[EpisodeRecord]:
+def _run_episodes(env: gym.Env, agent: Agent, episode_indices: list, seed: int, progress: bool,
+                  video_dir: Path | None = None, videos: int = 0) -> list[EpisodeRecord]:
+    from crl_bench.envs.render import video_frames, write_video
+
     base = env.unwrapped
     records = []
-    for k in tqdm(episode_indices, desc=f"eval {base.TASK_NAME}/{base.split}", disable=not progress):
+    for n, k in enumerate(tqdm(episode_indices, desc=f"eval {base.TASK_NAME}/{base.split}", disable=not progress)):
         obs, info = env.reset(seed=seed, options={"episode_index": int(k)})
         agent.reset()
         positions = [base.agent_pos[0].tolist()]
         actions = []
+        record = video_dir is not None and n < videos
+        frames = [video_frames(base, [positions])[0].numpy()] if record else []
         done = False
         while not done:
             action = int(agent.act(_unbatch(obs)))
             obs, _, term, trunc, info = env.step(action)
             actions.append(action)
             positions.append(base.agent_pos[0].tolist())
+            if record:
+                frames.append(video_frames(base, [positions])[0].numpy())
             done = bool(term[0]) or bool(trunc[0])
         ep = base.current_episodes[0]
+        if record:
+            video_dir.mkdir(parents=True, exist_ok=True)
+            write_video(frames, video_dir / f"{ep.episode_id}.mp4")
         records.append(EpisodeRecord(
             task=base.TASK_NAME, split=base.split, episode_id=ep.episode_id, seed=seed,
             start_geodesic_distance=float(base.start_distance[0]),

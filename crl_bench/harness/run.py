@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from crl_bench.harness.downstream import DOWNSTREAM_TASKS, run_cell
+from crl_bench.harness.downstream import downstream_tasks, run_cell
 from crl_bench.harness.tables import find_cells, markdown_table, write_tables
 from crl_bench.methods import METHODS, method_class
 from crl_bench.probes.cells import PROBE_TASK
@@ -26,8 +26,11 @@ from crl_bench.rl import distributed
 
 DOWNSTREAM_METHODS = tuple(METHODS) + ("scratch",)
 """Every pretraining method plus ``scratch``."""
-RUN_TASKS = DOWNSTREAM_TASKS + (PROBE_TASK,)
-"""What ``--task`` takes (``all``: the downstream tasks; name ``probe`` to add the probes)."""
+
+
+def run_tasks() -> tuple[str, ...]:
+    """What ``--task`` takes (``all``: the downstream tasks; name ``probe`` to add the probes)."""
+    return downstream_tasks() + (PROBE_TASK,)
 
 
 def expand(names: list[str], valid: tuple[str, ...], what: str, all_means: tuple[str, ...] | None = None) -> list[str]:
@@ -66,16 +69,17 @@ def resolve_encoder(method: str, profile: str, out: Path, encoder: Path | None, 
 def run(methods: list[str], tasks: list[str], profile: str = "small", seeds: int | None = None,
         encoder: Path | None = None, out: Path = Path("runs/run"), freeze: bool = True,
         weights: str | None = None, progress: bool = True, image_size: int | None = None,
-        pretrain_seeds: int = 1, probe_data: Path | None = None, random_init_seeds: int = 3,
+        pretrain_seeds: int = 1, probe_data: Path | None = None, random_init_seeds: int = 3, videos: int = 0,
         n_boot: int = 1000) -> str:
     """Run the grid of (method, task, seed) cells, skipping finished ones; return the Markdown table(s).
 
     ``pretrain_seeds``, ``probe_data`` (default ``<out>/probe_data``, built at the encoders' input
     size when missing), ``random_init_seeds`` and ``n_boot`` concern the ``probe`` task only; ``seeds``
-    (downstream seeds) does not concern it.
+    (downstream seeds) does not concern it. ``videos``: MP4s of the first N test episodes of each
+    downstream cell evaluated now (:func:`crl_bench.harness.downstream.run_cell`).
     """
     methods = expand(methods, DOWNSTREAM_METHODS, "method")
-    tasks = expand(tasks, RUN_TASKS, "task", all_means=DOWNSTREAM_TASKS)
+    tasks = expand(tasks, run_tasks(), "task", all_means=downstream_tasks())
     out = Path(out)
     downstream = [t for t in tasks if t != PROBE_TASK]
     probing = PROBE_TASK in tasks
@@ -102,7 +106,7 @@ def run(methods: list[str], tasks: list[str], profile: str = "small", seeds: int
             tag = method if freeze or method == "scratch" else f"{method}-nofreeze"
             for seed in range(seeds if seeds is not None else cfg.seeds):
                 run_cell(cfg.replace(seed=seed), enc_dir, out / "cells" / tag / task / f"seed{seed}",
-                         progress=progress)
+                         progress=progress, videos=videos)
     tables = []
     if downstream:
         cells = [c for c in find_cells([out / "cells"]) if c["method"] in methods and c["task"] in downstream]

@@ -23,19 +23,34 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from crl_bench.bootstrap import cluster_counts, draw, interval  # noqa: E402
-from crl_bench.harness.downstream import aggregate  # noqa: E402
+from crl_bench.bootstrap import cluster_counts, draw, interval, mean_se  # noqa: E402
 from crl_bench.harness.evaluate import COVERAGE_KEYS, METRIC_KEYS, metric_keys  # noqa: E402
 from crl_bench.plots import save_figure  # noqa: E402
 from crl_bench.probes.cells import PROBE_TASK  # noqa: E402
 
 COLUMN_NAMES = {"spl": "SPL", "softspl": "SoftSPL", "success": "Success", "distance_to_goal": "DistanceToGoal",
                 "tiles_visited": "Coverage"}
-TASK_ORDER = ("imagenav", "objectnav", "pointnav", "explore")
 REFERENCE = "scratch"
 """The preferred reference row of the gap table (random-init does not exist downstream)."""
-CURVE_KEYS = {"explore": "episode_tiles_visited"}
-"""Training-curve metric per task (default ``episode_softspl``)."""
+
+
+def curve_key(task: str, default_key: str) -> str:
+    """Training-curve metric of a task: ``default_key`` for a goal task, the episode's first metric
+    (coverage) for a task without a goal. Reads the task registry (imports the envs on first use)."""
+    from crl_bench.registry import tasks
+
+    info = tasks().get(task)
+    return f"episode_{info.metrics[0]}" if info is not None and not info.has_goal else default_key
+
+
+def aggregate(cells: list[dict]) -> dict[str, dict[str, float]]:
+    """Mean and standard error over seeds of each metric the cells report: ``{metric: {mean, se, n}}``."""
+    out = {}
+    for m in METRIC_KEYS + COVERAGE_KEYS:
+        if not cells or any(m not in c for c in cells):
+            continue
+        out[m] = mean_se([c[m] for c in cells])
+    return out
 
 
 def find_cells(run_dirs: list[Path], probe: bool = False) -> list[dict]:
@@ -59,7 +74,9 @@ def table_rows(cells: list[dict]) -> tuple[list[str], list[str], dict]:
     for c in cells:
         groups.setdefault((c["method"], c["task"]), []).append(c)
     methods = sorted({m for m, _ in groups}, key=lambda m: (m == "scratch", m))
-    tasks = [t for t in TASK_ORDER if any(t == tk for _, tk in groups)]
+    from crl_bench.registry import task_names  # table order (imports the envs on first use)
+
+    tasks = [t for t in task_names() if any(t == tk for _, tk in groups)]
     tasks += sorted({tk for _, tk in groups} - set(tasks))
     return methods, tasks, {k: aggregate(v) for k, v in groups.items()}
 
@@ -178,9 +195,10 @@ def markdown_table(cells: list[dict], gaps: dict | None = None) -> str:
         lines.append("| " + " | ".join(row) + " |")
     seeds = sorted({_n_seeds(aggs[k]) for k in aggs})
     lines.append("")
+    coverage = any("tiles_visited" in metric_keys(t) for t in tasks)
     lines.append(f"Mean (standard error) over {', '.join(map(str, seeds))} seed(s) per cell; "
                  "DistanceToGoal in metres (lower is better)"
-                 + ("; Coverage in distinct 0.1 m tiles visited per episode." if "explore" in tasks else "."))
+                 + ("; Coverage in distinct 0.1 m tiles visited per episode." if coverage else "."))
     extra = gap_table(cells, bootstrap_gaps(cells) if gaps is None else gaps)
     return "\n".join(lines + (["", extra] if extra else []))
 
@@ -217,7 +235,7 @@ def plot_curves(cells: list[dict], out: Path, key: str = "episode_softspl") -> P
         path = Path(c["_dir"]) / "metrics.csv"
         if not path.exists():
             continue
-        key = CURVE_KEYS.get(c["task"], default_key)
+        key = curve_key(c["task"], default_key)
         rows = [r for r in csv.DictReader(open(path)) if r.get(key, "") not in ("", None)]
         if rows:
             xs = np.array([float(r["frames"]) for r in rows])
@@ -230,7 +248,7 @@ def plot_curves(cells: list[dict], out: Path, key: str = "episode_softspl") -> P
             grid = np.linspace(0, min(s[0].max() for s in series), 50)
             ys = np.mean([np.interp(grid, x, y) for x, y in series], axis=0)
             ax.plot(grid, ys, label=f"{method} (n={len(series)})", lw=1.3)
-        name = CURVE_KEYS.get(task, default_key).replace("episode_", "")
+        name = curve_key(task, default_key).replace("episode_", "")
         ax.set_title(f"{task}: {name} of training episodes", fontsize=9)
         ax.set_xlabel("frames")
         ax.grid(alpha=0.3)

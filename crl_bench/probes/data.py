@@ -246,7 +246,7 @@ def _render_split(split: str, poses: dict[str, np.ndarray], cfg: ProbeDataConfig
     import gymnasium as gym
     import torch
 
-    import crl_bench  # noqa: F401  (registers the tasks)
+    import crl_bench.envs  # noqa: F401  (registers the tasks)
 
     own = env is None
     if own:
@@ -256,7 +256,7 @@ def _render_split(split: str, poses: dict[str, np.ndarray], cfg: ProbeDataConfig
     if u.split != split or u.image_size != cfg.image_size:
         raise ProbeDataError(f"the env renders {u.split} at {u.image_size} px; need {split} at {cfg.image_size} px")
     first = {}
-    for k, ep in enumerate(u._fixed):
+    for k, ep in enumerate(u.fixed_episodes):
         first.setdefault(ep.house_index, k)
     s = cfg.image_size
     frames = {name: np.zeros((len(p), s, s, 3), dtype=np.uint8) for name, p in poses.items()}

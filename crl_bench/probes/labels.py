@@ -23,7 +23,7 @@ import math
 
 import numpy as np
 
-from crl_bench.envs.nav_base import AgentConfig
+from crl_bench.embodiment import AgentConfig
 from crl_bench.scenes.furniture import CATEGORIES, ROOM_TYPES
 
 __all__ = [

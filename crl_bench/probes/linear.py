@@ -129,7 +129,7 @@ def knn_scores(x_bank: np.ndarray, y_bank: np.ndarray, x_query: np.ndarray, num_
     sim = _unit(x_query) @ _unit(x_bank).T
     k = min(k, len(x_bank))
     nn = np.argpartition(-sim, k - 1, axis=1)[:, :k]
-    w = np.exp((np.take_along_axis(sim, nn, axis=1) - 1.0) / temperature)
+    w = np.exp((np.take_along_axis(sim, nn, axis=1).astype(np.float64) - 1.0) / temperature)
     w /= w.sum(axis=1, keepdims=True)
     if multilabel:
         return np.einsum("qk,qkc->qc", w, y_bank[nn].astype(np.float64))

@@ -28,12 +28,12 @@ from tqdm import tqdm
 
 from crl_bench.checkpoint import CheckpointError, load_state, save_state
 from crl_bench.diagnostics import RolloutDiagnostics, heldout_frames, pixel_diversity, reward_profile, simclr_model
-from crl_bench.envs.nav_base import ACTION_NAMES
+from crl_bench.embodiment import ACTION_NAMES
 from crl_bench.envs.vector import BatchedEnv
 from crl_bench.methods.base import Method
 from crl_bench.models.policy import ActorCritic
 from crl_bench.profiles import PretrainConfig
-from crl_bench.registry import task_id
+from crl_bench.registry import task_info
 from crl_bench.rl import distributed
 from crl_bench.rl.ppo_math import IntrinsicRewardScaler, ppo_losses
 from crl_bench.rl.storage import RolloutStorage, obs_spec_from_batch
@@ -256,7 +256,7 @@ class PPOTrainer:
         """Uniform random actions (N,); without STOP where STOP would end an exploration episode
         (``cfg.stop_ends_episode``), so a random walker's episodes keep their full length and its
         tiles per episode compare with a learnt policy's at equal length."""
-        explore = self.envs.task in ("explore", task_id("explore"))
+        explore = not task_info(self.envs.task).has_goal
         low = 1 if explore and getattr(self.cfg, "stop_ends_episode", False) else 0
         return torch.randint(low, self.envs.single_action_space.n, (self.num_envs,), generator=self.generator)
 

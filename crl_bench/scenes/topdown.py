@@ -12,11 +12,7 @@ from matplotlib.patches import Rectangle  # noqa: E402
 
 from crl_bench.plots import save_figure  # noqa: E402
 from crl_bench.scenes.house import House, wall_rects  # noqa: E402
-
-ROOM_COLORS = {
-    "bedroom": "#cfe3ff", "bathroom": "#d5f5f0", "kitchen": "#fff1c9", "living_room": "#e6f7d4",
-    "dining_room": "#ffe0d6", "office": "#ece1ff", "hallway": "#eeeeee",
-}
+from crl_bench.scenes.raster import ROOM_COLORS  # noqa: E402
 
 
 def draw_topdown(house: House, path: Path, episode=None, agent_radius: float = 0.18,

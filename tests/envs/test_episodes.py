@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 from crl_bench.envs.episodes import EPISODE_SET_SIZES, generate_episodes, load_episodes
-from crl_bench.registry import EPISODE_TASKS, task_class
+from crl_bench.registry import task_class, task_names
 from crl_bench.scenes.house import generate_house
 
 
-@pytest.mark.parametrize("task", EPISODE_TASKS)
+@pytest.mark.parametrize("task", task_names())
 @pytest.mark.parametrize("split", list(EPISODE_SET_SIZES))
 def test_regeneration_matches_committed(task, split):
     cls = task_class(task)
@@ -21,7 +21,7 @@ def test_regeneration_matches_committed(task, split):
     assert [e.__dict__ for e in fresh] == [e.__dict__ for e in committed[: len(fresh)]]
 
 
-@pytest.mark.parametrize("task", EPISODE_TASKS)
+@pytest.mark.parametrize("task", task_names())
 def test_episodes_valid(task):
     cls = task_class(task)
     eps = load_episodes(task, "val")

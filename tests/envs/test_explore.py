@@ -8,7 +8,7 @@ import gymnasium as gym
 import pytest
 import torch
 
-from crl_bench.envs.nav_base import LOOK_DOWN, MOVE_FORWARD, STOP
+from crl_bench.embodiment import LOOK_DOWN, MOVE_FORWARD, STOP
 from crl_bench.envs.vector import make_vector_env
 
 

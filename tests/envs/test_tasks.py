@@ -11,11 +11,12 @@ import pytest
 import torch
 from conftest import shared_env
 
-from crl_bench.envs.nav_base import MOVE_FORWARD, STOP, TURN_LEFT
+from crl_bench.embodiment import MOVE_FORWARD, STOP, TURN_LEFT
 from crl_bench.harness.evaluate import OracleAgent, RandomAgent, evaluate, summarize
-from crl_bench.registry import GOAL_TASKS, TASKS, task_class, task_id
+from crl_bench.registry import task_class, task_id, task_names
 
-ALL = list(TASKS)
+ALL = task_names()
+GOAL_TASKS = task_names(goal=True)
 
 
 def env_for(task: str) -> gym.Env:

@@ -16,7 +16,7 @@ from gymnasium.vector.utils import batch_space
 from mani_skill.utils.wrappers.gymnasium import CPUGymWrapper
 from mani_skill.vector.wrappers.gymnasium import ManiSkillVectorEnv
 
-from crl_bench.envs.nav_base import MOVE_FORWARD, STOP
+from crl_bench.embodiment import MOVE_FORWARD, STOP
 from crl_bench.envs.vector import BatchedEnv, make_vector_env
 
 

@@ -10,10 +10,10 @@ import pytest
 from conftest import shared_env
 
 from crl_bench.checkpoint import CheckpointError, save_encoder
-from crl_bench.harness.downstream import PolicyAgent, aggregate, build_policy, eval_episode_indices
+from crl_bench.harness.downstream import PolicyAgent, build_policy, eval_episode_indices
 from crl_bench.harness.evaluate import OracleAgent, RandomAgent, evaluate, recompute_spl, summarize, write_records
 from crl_bench.harness.run import run
-from crl_bench.harness.tables import find_cells, markdown_table
+from crl_bench.harness.tables import aggregate, find_cells, markdown_table
 from crl_bench.models.encoders import make_encoder
 from crl_bench.profiles import get_downstream_profile
 

@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 import sapien
 
-import crl_bench  # noqa: F401  (registers the tasks)
-from crl_bench.envs.nav_base import AgentConfig, NavEnv
+import crl_bench.envs  # noqa: F401  (registers the tasks)
+from crl_bench.embodiment import AgentConfig
+from crl_bench.envs.nav_base import NavEnv
 from crl_bench.scenes.build import (
     ATLAS_CELL,
     ATLAS_COLUMNS,

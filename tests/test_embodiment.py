@@ -1,0 +1,53 @@
+"""The embodiment on a hand-built grid: moves, collisions, turns, tilt limits, STOP."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from crl_bench.embodiment import LOOK_UP, MOVE_FORWARD, STOP, TURN_LEFT, AgentConfig, AgentState, GridBatch, step_agents
+from crl_bench.scenes.geodesic import Grid
+
+
+def corridor() -> GridBatch:
+    nav = np.zeros((20, 40), dtype=bool)  # 1 m x 2 m at 5 cm, a wall at x = 1.0 m
+    nav[5:15, 2:20] = True
+    return GridBatch([Grid(nav, (0.0, 0.0), 0.05)], 0.05, "cpu")
+
+
+def agent(x=0.4, heading=0.0) -> AgentState:
+    a = AgentState.zeros(1, "cpu")
+    a.position[0] = torch.tensor([x, 0.5])
+    a.heading[0] = heading
+    return a
+
+
+def test_forward_moves_until_the_wall():
+    grids, a, cfg = corridor(), agent(), AgentConfig()
+    step_agents(a, torch.tensor([MOVE_FORWARD]), cfg, grids, stop_freezes=True)
+    assert torch.allclose(a.position[0], torch.tensor([0.65, 0.5])) and not a.last_collision[0]
+    step_agents(a, torch.tensor([MOVE_FORWARD]), cfg, grids, stop_freezes=True)
+    step_agents(a, torch.tensor([MOVE_FORWARD]), cfg, grids, stop_freezes=True)  # 1.15 m: past the wall
+    assert a.last_collision[0] and float(a.position[0, 0]) < 1.0
+    assert abs(float(a.path_length[0]) - 0.5) < 1e-5
+
+
+def test_turns_wrap_and_tilt_clips():
+    grids, a, cfg = corridor(), agent(heading=np.pi - 0.1), AgentConfig()
+    step_agents(a, torch.tensor([TURN_LEFT]), cfg, grids, stop_freezes=True)
+    assert -np.pi <= float(a.heading[0]) < np.pi
+    for _ in range(5):
+        step_agents(a, torch.tensor([LOOK_UP]), cfg, grids, stop_freezes=True)
+    assert abs(float(a.pitch[0]) - np.deg2rad(cfg.max_tilt)) < 1e-6
+
+
+def test_stop_freezes_only_when_asked():
+    grids, cfg = corridor(), AgentConfig()
+    a = agent()
+    step_agents(a, torch.tensor([STOP]), cfg, grids, stop_freezes=False)
+    step_agents(a, torch.tensor([MOVE_FORWARD]), cfg, grids, stop_freezes=False)
+    assert not a.called_stop[0] and float(a.position[0, 0]) > 0.6
+    b = agent()
+    step_agents(b, torch.tensor([STOP]), cfg, grids, stop_freezes=True)
+    step_agents(b, torch.tensor([MOVE_FORWARD]), cfg, grids, stop_freezes=True)
+    assert b.called_stop[0] and abs(float(b.position[0, 0]) - 0.4) < 1e-6
