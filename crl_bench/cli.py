@@ -237,7 +237,7 @@ def run(method: list[str] = ["crl"], task: list[str] = ["objectnav"],  # noqa: B
         profile: Literal["smoke", "small", "paper"] = "small", seeds: int | None = None,
         encoder: Path | None = None, out: Path = Path("runs/run"), no_freeze: bool = False,
         weights: str | None = None, image_size: int | None = None, pretrain_seeds: int = 1,
-        probe_data: Path | None = None, video: int = 0) -> int:
+        probe_data: Path | None = None, video: int = 0, wandb: bool = False) -> int:
     """Pretrain (or reuse) encoders, train frozen-encoder agents over seeds, print the paper's table.
 
     With ``--task probe`` (the paper's Table 3) each method's encoders are probed instead of trained
@@ -261,12 +261,15 @@ def run(method: list[str] = ["crl"], task: list[str] = ["objectnav"],  # noqa: B
             crl-bench probe-data's defaults at the encoders' input size when missing).
         video: MP4s of the first N test episodes of each cell evaluated now, in
             cells/<method>/<task>/seed<k>/videos/ (the agent's view beside the map, path, goal, metrics).
+        wandb: also log pretraining and each cell's training to wandb (offline unless WANDB_MODE is
+            set; ``pip install 'crl-bench[wandb]'``); ``--resume``d directories continue their wandb run.
     """
     from crl_bench.harness.run import run as run_grid
     from crl_bench.rl.distributed import context
 
     table = run_grid(method, task, profile, seeds, encoder, out, freeze=not no_freeze, weights=weights,
-                     image_size=image_size, pretrain_seeds=pretrain_seeds, probe_data=probe_data, videos=video)
+                     image_size=image_size, pretrain_seeds=pretrain_seeds, probe_data=probe_data, videos=video,
+                     wandb=wandb)
     if context().is_main:  # under torchrun, rank 0 reports
         print(table)
         wrote = (["results.md", "results.csv", "results.json", "training_curves.png"]

@@ -48,11 +48,17 @@ class PPOConfig:
     device: str = "auto"
     """Torch device for learning: cpu, cuda, auto."""
     wandb: bool = False
-    """Also log to wandb (offline mode unless WANDB_MODE is set)."""
+    """Also log to wandb (offline mode unless WANDB_MODE is set; ``pip install 'crl-bench[wandb]'``)."""
 
     def replace(self, **changes):
         """A copy with some fields changed (unknown field names raise)."""
         return dataclasses.replace(self, **changes)
+
+    def __post_init__(self):
+        if self.wandb:
+            from crl_bench.tracking import check_wandb
+
+            check_wandb()  # when the config is built, not after the first rollout
 
 
 @dataclass(frozen=True)
@@ -154,6 +160,7 @@ class PretrainConfig(PPOConfig):
     """Free-form notes stored in the manifest."""
 
     def __post_init__(self):
+        super().__post_init__()
         for name, valid in (("reward_norm_stat", REWARD_NORM_STATS), ("rep_sampling", REP_SAMPLING)):
             if getattr(self, name) not in valid:
                 raise ValueError(f"{name}={getattr(self, name)!r} is not one of {', '.join(valid)}")

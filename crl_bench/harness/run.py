@@ -49,7 +49,7 @@ def pretrain_dir(method: str, profile: str, out: Path, seed: int = 0) -> Path:
 
 
 def resolve_encoder(method: str, profile: str, out: Path, encoder: Path | None, weights: str | None,
-                    progress: bool, seed: int = 0) -> Path | None:
+                    progress: bool, seed: int = 0, wandb: bool = False) -> Path | None:
     """The encoder checkpoint directory a method's downstream agents (or probes) load (None for scratch):
     ``encoder``, else the finished run of ``seed`` under ``out/pretrain`` (pretrained there when missing)."""
     if method == "scratch":
@@ -61,8 +61,8 @@ def resolve_encoder(method: str, profile: str, out: Path, encoder: Path | None, 
 
     run_dir = pretrain_dir(method, profile, out, seed)
     if not (run_dir / "encoder" / "manifest.json").exists():
-        run_pretraining(get_profile(profile, method=method, seed=seed), run_dir, resume=True, weights=weights,
-                        progress=progress)
+        run_pretraining(get_profile(profile, method=method, seed=seed, wandb=wandb), run_dir, resume=True,
+                        weights=weights, progress=progress)
     return run_dir / "encoder"
 
 
@@ -70,13 +70,14 @@ def run(methods: list[str], tasks: list[str], profile: str = "small", seeds: int
         encoder: Path | None = None, out: Path = Path("runs/run"), freeze: bool = True,
         weights: str | None = None, progress: bool = True, image_size: int | None = None,
         pretrain_seeds: int = 1, probe_data: Path | None = None, random_init_seeds: int = 3, videos: int = 0,
-        n_boot: int = 1000) -> str:
+        n_boot: int = 1000, wandb: bool = False) -> str:
     """Run the grid of (method, task, seed) cells, skipping finished ones; return the Markdown table(s).
 
     ``pretrain_seeds``, ``probe_data`` (default ``<out>/probe_data``, built at the encoders' input
     size when missing), ``random_init_seeds`` and ``n_boot`` concern the ``probe`` task only; ``seeds``
     (downstream seeds) does not concern it. ``videos``: MP4s of the first N test episodes of each
-    downstream cell evaluated now (:func:`crl_bench.harness.downstream.run_cell`).
+    downstream cell evaluated now (:func:`crl_bench.harness.downstream.run_cell`). ``wandb``: log
+    pretraining and every cell's training to wandb (offline by default; one wandb run per directory).
     """
     methods = expand(methods, DOWNSTREAM_METHODS, "method")
     tasks = expand(tasks, run_tasks(), "task", all_means=downstream_tasks())
@@ -97,9 +98,9 @@ def run(methods: list[str], tasks: list[str], profile: str = "small", seeds: int
             raise ValueError("scratch has no pretrained encoder to probe; name a pretraining method")
     for method in methods:
         if downstream:
-            enc_dir = resolve_encoder(method, profile, out, encoder, weights, progress)
+            enc_dir = resolve_encoder(method, profile, out, encoder, weights, progress, wandb=wandb)
         for task in downstream:
-            overrides = {"method": method, "freeze_encoder": freeze}
+            overrides = {"method": method, "freeze_encoder": freeze, "wandb": wandb}
             if image_size is not None:
                 overrides["image_size"] = image_size
             cfg = get_downstream_profile(profile, task, **overrides)

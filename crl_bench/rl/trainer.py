@@ -26,6 +26,7 @@ import torch
 from torch import nn
 from tqdm import tqdm
 
+from crl_bench import tracking
 from crl_bench.checkpoint import CheckpointError, load_state, save_state
 from crl_bench.diagnostics import RolloutDiagnostics, heldout_frames, pixel_diversity, reward_profile, simclr_model
 from crl_bench.embodiment import ACTION_NAMES
@@ -137,6 +138,9 @@ class PPOTrainer:
             if stop_after is not None and done_updates >= stop_after:
                 break
         bar.close()
+        if getattr(self, "_wandb_run", None) is not None:
+            self._wandb_run.finish()
+            self._wandb_run = None
         return {"updates": self.update_idx, "frames": self.frames, "finished": self.update_idx >= self.num_updates}
 
     # ------------------------------------------------------------------ rollout
@@ -344,15 +348,10 @@ class PPOTrainer:
             w.writerow(row)
 
     def _wandb(self):
-        """The wandb run (offline unless WANDB_MODE says otherwise; no account needed)."""
+        """The wandb run of the run directory (:mod:`crl_bench.tracking`: offline unless WANDB_MODE
+        says otherwise, the same run again on resume)."""
         if getattr(self, "_wandb_run", None) is None:
-            try:
-                import wandb
-            except ImportError as e:
-                raise RuntimeError("cfg.wandb=True needs the wandb package: pip install wandb") from e
-            os.environ.setdefault("WANDB_MODE", "offline")
-            self._wandb_run = wandb.init(project="crl-bench", dir=str(self.run_dir), config=asdict(self.cfg),
-                                         name=self.run_dir.name, resume="allow")
+            self._wandb_run = tracking.init_run(self.run_dir, asdict(self.cfg))
         return self._wandb_run
 
     def _state(self) -> dict:
