@@ -5,9 +5,24 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
-from typing import Literal
+from typing import Annotated, Literal
 
 import tyro
+
+from crl_bench.config_flags import bool_flags, expand_bool_flags, flags_class, set_fields
+from crl_bench.profiles import DownstreamConfig, PretrainConfig
+
+PretrainFlags = flags_class(PretrainConfig)
+"""Every :class:`PretrainConfig` field as a ``crl-bench pretrain`` flag (unset: the profile's value)."""
+PRETRAIN_FLAGS = PretrainFlags()
+GridPretrainFlags = flags_class(PretrainConfig, exclude=("method", "seed"))
+"""The pretraining fields ``crl-bench run`` takes as ``--pretrain.FIELD`` (method, seed: the grid's)."""
+GridDownstreamFlags = flags_class(DownstreamConfig, exclude=("method", "task", "seed"))
+"""The downstream fields ``crl-bench run`` takes as ``--downstream.FIELD`` (method, task, seed: the grid's)."""
+GRID_PRETRAIN_FLAGS, GRID_DOWNSTREAM_FLAGS = GridPretrainFlags(), GridDownstreamFlags()
+BOOL_FLAGS = {"pretrain": bool_flags(PretrainFlags),
+              "run": bool_flags(GridPretrainFlags, "pretrain") | bool_flags(GridDownstreamFlags, "downstream")}
+"""Per subcommand, its optional bool config flags (given as switches: ``--wandb``, ``--no-wandb``)."""
 
 
 def doctor() -> int:
@@ -171,38 +186,31 @@ def evaluate(task: str = "objectnav", agent: Literal["oracle", "random"] = "orac
     return 0
 
 
-def pretrain(method: str = "crl", profile: Literal["smoke", "small", "paper"] = "small",
-             out: Path | None = None, resume: bool = False, weights: str | None = None,
-             total_frames: int | None = None, num_envs: int | None = None, seed: int = 0,
-             backend: str | None = None, device: str | None = None, wandb: bool = False,
-             set: tuple[str, ...] = ()) -> int:
+def pretrain(profile: Literal["smoke", "small", "paper"] = "small", out: Path | None = None,
+             resume: bool = False, weights: str | None = None, set: tuple[str, ...] = (),
+             config: Annotated[PretrainFlags, tyro.conf.arg(name="")] = PRETRAIN_FLAGS) -> int:
     """Pretrain an encoder by exploration (or load one) and write it in the common checkpoint format.
 
+    Every field of the profile's ``PretrainConfig`` is a flag (``--method rnd --seed 1 --house-steps
+    0``; ``--help`` lists them with their docstrings); unset ones keep the profile's value.
+
     Args:
-        method: crl, random, counts, rnd, atc, imagenet, pointnav.
         profile: smoke (seconds), small (a 2-core CPU), paper (GPUs).
         out: run directory (default runs/pretrain/<method>-<profile>-s<seed>).
         resume: continue a killed run from its last checkpoint.
         weights: ImageNet weights file (method imagenet).
-        total_frames: override the profile's frame budget.
-        num_envs: override the profile's number of envs.
-        seed: seed of the run.
-        backend: env backend override (cpu, gpu, auto).
-        device: learning device override (cpu, cuda, auto).
-        wandb: also log to wandb (offline unless WANDB_MODE is set; needs the wandb package).
-        set: FIELD=VALUE overrides of any PretrainConfig field (e.g. ``--set house_steps=0
-            stop_ends_episode=false``; the field docstrings in crl_bench/profiles.py say what each does).
+        set: FIELD=VALUE overrides of config fields, as the flags (``--set house_steps=0``).
+        config: the config fields (flags without a prefix).
     """
     from crl_bench.methods import method_class
     from crl_bench.pretrain import run_pretraining
-    from crl_bench.profiles import PretrainConfig, get_profile, parse_overrides
+    from crl_bench.profiles import get_profile, parse_overrides
 
-    method_class(method)  # a named error before anything starts
-    overrides = {k: v for k, v in dict(total_frames=total_frames, num_envs=num_envs, backend=backend,
-                                       device=device).items() if v is not None}
+    overrides = set_fields(config)
     overrides.update(parse_overrides(PretrainConfig, set))
-    cfg = get_profile(profile, method=method, seed=seed, wandb=wandb, **overrides)
-    out = out or Path("runs/pretrain") / f"{method}-{profile}-s{seed}"
+    cfg = get_profile(profile, **overrides)
+    method_class(cfg.method)  # a named error before anything starts
+    out = out or Path("runs/pretrain") / f"{cfg.method}-{profile}-s{cfg.seed}"
     summary = run_pretraining(cfg, out, resume=resume, weights=weights)
     from crl_bench.rl.distributed import context
 
@@ -237,7 +245,10 @@ def run(method: list[str] = ["crl"], task: list[str] = ["objectnav"],  # noqa: B
         profile: Literal["smoke", "small", "paper"] = "small", seeds: int | None = None,
         encoder: Path | None = None, out: Path = Path("runs/run"), no_freeze: bool = False,
         weights: str | None = None, image_size: int | None = None, pretrain_seeds: int = 1,
-        probe_data: Path | None = None, video: int = 0, wandb: bool = False) -> int:
+        probe_data: Path | None = None, video: int = 0, wandb: bool = False,
+        pretrain_config: Annotated[GridPretrainFlags, tyro.conf.arg(name="pretrain")] = GRID_PRETRAIN_FLAGS,
+        downstream_config: Annotated[GridDownstreamFlags, tyro.conf.arg(name="downstream")] = GRID_DOWNSTREAM_FLAGS,
+        ) -> int:
     """Pretrain (or reuse) encoders, train frozen-encoder agents over seeds, print the paper's table.
 
     With ``--task probe`` (the paper's Table 3) each method's encoders are probed instead of trained
@@ -263,13 +274,16 @@ def run(method: list[str] = ["crl"], task: list[str] = ["objectnav"],  # noqa: B
             cells/<method>/<task>/seed<k>/videos/ (the agent's view beside the map, path, goal, metrics).
         wandb: also log pretraining and each cell's training to wandb (offline unless WANDB_MODE is
             set; ``pip install 'crl-bench[wandb]'``); ``--resume``d directories continue their wandb run.
+        pretrain_config: any pretraining config field, ``--pretrain.FIELD`` (``--help`` lists them).
+        downstream_config: any downstream config field, ``--downstream.FIELD`` (``--help`` lists them).
     """
     from crl_bench.harness.run import run as run_grid
     from crl_bench.rl.distributed import context
 
     table = run_grid(method, task, profile, seeds, encoder, out, freeze=not no_freeze, weights=weights,
                      image_size=image_size, pretrain_seeds=pretrain_seeds, probe_data=probe_data, videos=video,
-                     wandb=wandb)
+                     wandb=wandb, pretrain_overrides=set_fields(pretrain_config),
+                     downstream_overrides=set_fields(downstream_config))
     if context().is_main:  # under torchrun, rank 0 reports
         print(table)
         wrote = (["results.md", "results.csv", "results.json", "training_curves.png"]
@@ -384,6 +398,9 @@ COMMANDS = {
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``crl-bench`` console script."""
     try:
+        argv = list(sys.argv[1:] if argv is None else argv)
+        if argv and argv[0] in BOOL_FLAGS:
+            argv = expand_bool_flags(argv, BOOL_FLAGS[argv[0]])
         rc = tyro.extras.subcommand_cli_from_dict(COMMANDS, args=argv)
     except (ValueError, FileNotFoundError) as e:  # bad input: a clear message, no traceback
         print(f"crl-bench: error: {e}", file=sys.stderr)

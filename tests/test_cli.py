@@ -66,3 +66,44 @@ def test_evaluate_writes_videos_and_scene_draws_a_logged_episode(tmp_path):
     assert len(house.geometry) > 10 and house.bounds[1][1] > 2.0  # y-up: walls reach up
     assert main(["scene", "--episode", f"{out / 'episodes.jsonl'}:nope", "--out", str(scene_dir)]) == 2
     assert main(["scene", "--export", str(tmp_path / "h.obj"), "--out", str(scene_dir)]) == 2
+
+
+def test_every_config_field_is_a_flag_with_its_docstring():
+    import dataclasses
+
+    from crl_bench.cli import PretrainFlags
+    from crl_bench.config_flags import expand_bool_flags, field_docs
+    from crl_bench.profiles import PretrainConfig
+
+    flags = {f.name for f in dataclasses.fields(PretrainFlags)}
+    assert flags == {f.name for f in dataclasses.fields(PretrainConfig)} - {"extra"}
+    assert field_docs(PretrainConfig)["house_steps"].startswith("Steps an env spends in a house")
+    assert expand_bool_flags(["pretrain", "--wandb", "--no-diagnostics", "--seed", "1"], {"--wandb", "--diagnostics"}) \
+        == ["pretrain", "--wandb", "True", "--diagnostics", "False", "--seed", "1"]
+
+
+def test_pretrain_flags_override_only_what_is_given(monkeypatch):
+    import crl_bench.pretrain
+    from crl_bench.profiles import get_profile
+
+    seen = {}
+    monkeypatch.setattr(crl_bench.pretrain, "run_pretraining", lambda cfg, out, **kw: seen.update(cfg=cfg, out=out) or {})
+    assert main(["pretrain", "--profile", "smoke", "--method", "rnd", "--house-steps", "7", "--wandb",
+                 "--no-stop-ends-episode", "--set", "rep_updates=3"]) == 0
+    cfg, smoke = seen["cfg"], get_profile("smoke")
+    assert (cfg.method, cfg.house_steps, cfg.wandb, cfg.stop_ends_episode, cfg.rep_updates) == ("rnd", 7, True, False, 3)
+    assert cfg.replace(method="crl", house_steps=smoke.house_steps, wandb=False, stop_ends_episode=True,
+                       rep_updates=smoke.rep_updates) == smoke  # nothing else moved from the profile
+    assert str(seen["out"]).endswith("rnd-smoke-s0")
+    assert main(["pretrain", "--method", "nope"]) == 2
+
+
+def test_run_takes_pretrain_and_downstream_fields(monkeypatch):
+    import crl_bench.harness.run
+
+    seen = {}
+    monkeypatch.setattr(crl_bench.harness.run, "run", lambda *a, **kw: seen.update(kw) or "table")
+    assert main(["run", "--profile", "smoke", "--downstream.lr", "1e-4", "--pretrain.house-steps", "3",
+                 "--downstream.normalize-advantages"]) == 0
+    assert seen["pretrain_overrides"] == {"house_steps": 3}
+    assert seen["downstream_overrides"] == {"lr": 1e-4, "normalize_advantages": True}

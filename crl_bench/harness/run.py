@@ -49,9 +49,11 @@ def pretrain_dir(method: str, profile: str, out: Path, seed: int = 0) -> Path:
 
 
 def resolve_encoder(method: str, profile: str, out: Path, encoder: Path | None, weights: str | None,
-                    progress: bool, seed: int = 0, wandb: bool = False) -> Path | None:
+                    progress: bool, seed: int = 0, wandb: bool = False,
+                    overrides: dict | None = None) -> Path | None:
     """The encoder checkpoint directory a method's downstream agents (or probes) load (None for scratch):
-    ``encoder``, else the finished run of ``seed`` under ``out/pretrain`` (pretrained there when missing)."""
+    ``encoder``, else the finished run of ``seed`` under ``out/pretrain`` (pretrained there when missing,
+    with the pretraining config ``overrides``)."""
     if method == "scratch":
         return None
     if encoder is not None:
@@ -61,7 +63,8 @@ def resolve_encoder(method: str, profile: str, out: Path, encoder: Path | None, 
 
     run_dir = pretrain_dir(method, profile, out, seed)
     if not (run_dir / "encoder" / "manifest.json").exists():
-        run_pretraining(get_profile(profile, method=method, seed=seed, wandb=wandb), run_dir, resume=True,
+        cfg = get_profile(profile, method=method, seed=seed, **{"wandb": wandb, **(overrides or {})})
+        run_pretraining(cfg, run_dir, resume=True,
                         weights=weights, progress=progress)
     return run_dir / "encoder"
 
@@ -70,7 +73,8 @@ def run(methods: list[str], tasks: list[str], profile: str = "small", seeds: int
         encoder: Path | None = None, out: Path = Path("runs/run"), freeze: bool = True,
         weights: str | None = None, progress: bool = True, image_size: int | None = None,
         pretrain_seeds: int = 1, probe_data: Path | None = None, random_init_seeds: int = 3, videos: int = 0,
-        n_boot: int = 1000, wandb: bool = False) -> str:
+        n_boot: int = 1000, wandb: bool = False, pretrain_overrides: dict | None = None,
+        downstream_overrides: dict | None = None) -> str:
     """Run the grid of (method, task, seed) cells, skipping finished ones; return the Markdown table(s).
 
     ``pretrain_seeds``, ``probe_data`` (default ``<out>/probe_data``, built at the encoders' input
@@ -78,6 +82,8 @@ def run(methods: list[str], tasks: list[str], profile: str = "small", seeds: int
     (downstream seeds) does not concern it. ``videos``: MP4s of the first N test episodes of each
     downstream cell evaluated now (:func:`crl_bench.harness.downstream.run_cell`). ``wandb``: log
     pretraining and every cell's training to wandb (offline by default; one wandb run per directory).
+    ``pretrain_overrides`` / ``downstream_overrides``: config fields set for every pretraining run /
+    downstream cell (``crl-bench run --pretrain.FIELD`` / ``--downstream.FIELD``).
     """
     methods = expand(methods, DOWNSTREAM_METHODS, "method")
     tasks = expand(tasks, run_tasks(), "task", all_means=downstream_tasks())
@@ -98,9 +104,10 @@ def run(methods: list[str], tasks: list[str], profile: str = "small", seeds: int
             raise ValueError("scratch has no pretrained encoder to probe; name a pretraining method")
     for method in methods:
         if downstream:
-            enc_dir = resolve_encoder(method, profile, out, encoder, weights, progress, wandb=wandb)
+            enc_dir = resolve_encoder(method, profile, out, encoder, weights, progress, wandb=wandb,
+                                      overrides=pretrain_overrides)
         for task in downstream:
-            overrides = {"method": method, "freeze_encoder": freeze, "wandb": wandb}
+            overrides = {"freeze_encoder": freeze, "wandb": wandb, **(downstream_overrides or {}), "method": method}
             if image_size is not None:
                 overrides["image_size"] = image_size
             cfg = get_downstream_profile(profile, task, **overrides)
@@ -116,13 +123,13 @@ def run(methods: list[str], tasks: list[str], profile: str = "small", seeds: int
         tables.append(markdown_table(cells))
     if probing:
         tables.append(run_probes([m for m in methods if m != "scratch"], profile, out, encoder, weights, progress,
-                                 pretrain_seeds, probe_data, random_init_seeds, n_boot))
+                                 pretrain_seeds, probe_data, random_init_seeds, n_boot, wandb, pretrain_overrides))
     return "\n\n".join(tables)
 
 
 def run_probes(methods: list[str], profile: str, out: Path, encoder: Path | None, weights: str | None,
                progress: bool, pretrain_seeds: int, probe_data: Path | None, random_init_seeds: int,
-               n_boot: int) -> str:
+               n_boot: int, wandb: bool = False, pretrain_overrides: dict | None = None) -> str:
     """The probe cells of every (method, pretraining seed), the random-init floor, the probe table."""
     from crl_bench.checkpoint import load_encoder
     from crl_bench.probes.cells import cell_done, run_probe_cell, write_probe_table
@@ -143,7 +150,8 @@ def run_probes(methods: list[str], profile: str, out: Path, encoder: Path | None
             cell_dir = out / "cells" / method / PROBE_TASK / f"seed{k}"
             done = cell_done(cell_dir)
             if done is None:
-                enc_dir = resolve_encoder(method, profile, out, encoder, weights, progress, seed=k)
+                enc_dir = resolve_encoder(method, profile, out, encoder, weights, progress, seed=k, wandb=wandb,
+                                          overrides=pretrain_overrides)
                 done = run_probe_cell(cell_dir, method, k, str(enc_dir), lambda d=enc_dir: load_encoder(d)[0],
                                       get_data)
             kinds.add((done["architecture"], done["input_size"]))
