@@ -167,7 +167,8 @@ class NavEnv(StateMixin, HouseCameraMixin, BaseEnv):
     def reset(self, seed=None, options=None):
         """Reset (all envs, or ``options["env_idx"]``); ``options["episode_index"]`` picks fixed
         episodes (an int, or one per reset env); otherwise the schedule draws them from its seeded
-        rng. ``options["reset_to_env_states"]`` restores saved states instead (:meth:`set_state_dict`)."""
+        rng (``options["new_houses"]``: a full reset loads new houses now). ``options["reset_to_env_states"]``
+        restores saved states instead (:meth:`set_state_dict`)."""
         options = dict(options or {})
         if seed is not None:
             s = int(seed[0] if isinstance(seed, (list, tuple, np.ndarray)) else seed)
@@ -183,7 +184,8 @@ class NavEnv(StateMixin, HouseCameraMixin, BaseEnv):
                 options["reconfigure"], self._pending_houses = True, houses
         else:
             chosen = self.schedule.next_episodes(env_idx, self.num_envs, self.loaded_houses,
-                                                 options.get("episode_index"), seeded=seed is not None)
+                                                 options.get("episode_index"), seeded=seed is not None,
+                                                 new_houses=bool(options.pop("new_houses", False)))
             houses = [ep.house_index for ep in chosen]
             if len(env_idx) == self.num_envs and houses != self.loaded_houses:
                 options["reconfigure"] = True

@@ -80,14 +80,15 @@ class EpisodeSchedule:
         self.steps_in_house += 1
 
     def next_episodes(self, env_idx: list[int], num_envs: int, loaded_houses: list[int],
-                      episode_index=None, seeded: bool = False) -> list[Episode]:
+                      episode_index=None, seeded: bool = False, new_houses: bool = False) -> list[Episode]:
         """The episodes of the reset envs ``env_idx`` (of ``num_envs``): fixed ones by
         ``episode_index`` (an int, or one per env), else drawn. ``loaded_houses`` are the houses in
-        the scene now; a full reset may change them (module doc), a partial one may not."""
+        the scene now; a full reset may change them (module doc; ``new_houses`` forces it), a
+        partial one may not."""
         full = len(env_idx) == num_envs
         self.resets_in_house += 1
         house_done = self.resets_in_house >= self.episodes_per_house and self.steps_in_house >= self.min_steps_per_house
-        new_houses = full and (house_done or not loaded_houses or episode_index is not None or seeded)
+        new_houses = full and (new_houses or house_done or not loaded_houses or episode_index is not None or seeded)
         if new_houses:
             self.resets_in_house = 0
             self.steps_in_house = 0
@@ -140,6 +141,12 @@ class EpisodeSchedule:
                            house_index, (float(xy[0]), float(xy[1])), float(self.rng.uniform(-np.pi, np.pi)),
                            goal, float(dists[k]), [])
         raise RuntimeError(f"could not sample an episode in house {self.split}/{house_index}")
+
+    def rotation_period(self, max_episode_steps: int) -> int:
+        """Batch steps between forced house changes where partial resets cannot change houses (one
+        ``physx_cuda`` env of many sub-scenes): ``max(min_steps_per_house, episodes_per_house *
+        max_episode_steps)``, the schedule's own period when every episode runs to its step limit."""
+        return max(self.min_steps_per_house, self.episodes_per_house * int(max_episode_steps))
 
     def state_dict(self) -> dict:
         """The schedule's counters and rng state (restored by :meth:`load_state_dict`)."""

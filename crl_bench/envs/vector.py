@@ -19,6 +19,13 @@ Backends:
   slow the lavapipe renderer down). ``num_envs == 1`` runs in-process on the ``maniskill`` path.
 - ``gpu``: one ManiSkill env with ``num_envs=N`` on ``physx_cuda`` behind ManiSkill's
   ``ManiSkillVectorEnv`` (auto-reset, terminations honoured); tensors stay on the GPU.
+
+Houses on the GPU path: the N sub-scenes are one scene, so a partial reset (some envs done) cannot
+load new houses, and once episodes fall out of step no reset is ever full. The GPU path therefore
+rotates houses itself: every ``rotate_every`` steps (default: the schedule's period,
+:meth:`~crl_bench.envs.schedule.EpisodeSchedule.rotation_period`) it resets all envs into new houses,
+reporting every episode in flight as truncated (``final_obs``/``final_info`` as for any finished
+episode). CPU workers change houses on their own resets and never rotate.
 """
 
 from __future__ import annotations
@@ -196,9 +203,14 @@ class BatchedEnv:
     auto-reset over numpy envs (``kind="gymnasium"``) or a ``ManiSkillVectorEnv`` (``kind="maniskill"``).
     """
 
-    def __init__(self, vec, kind: str, task: str, device: torch.device | str = "cpu"):
+    def __init__(self, vec, kind: str, task: str, device: torch.device | str = "cpu", rotate_every: int | None = None):
         if kind not in ("gymnasium", "maniskill"):
             raise ValueError(f"unknown kind {kind!r}; valid: 'gymnasium', 'maniskill'")
+        if rotate_every is not None and (kind != "maniskill" or rotate_every < 1):
+            raise ValueError(f"rotate_every needs the maniskill kind and an int >= 1, got {rotate_every!r} ({kind})")
+        self.rotate_every = rotate_every
+        """Steps between forced full resets into new houses (the GPU path; None: never)."""
+        self._since_rotation = 0
         self._vec, self._kind, self.task = vec, kind, task
         self.num_envs: int = vec.num_envs
         self.device = torch.device(device)
@@ -221,6 +233,7 @@ class BatchedEnv:
         self._metric_keys = tuple(k for k in METRIC_KEYS if k in info)
         self._returns.zero_()
         self._lengths.zero_()
+        self._since_rotation = 0
         return obs
 
     def _check_actions(self, actions) -> torch.Tensor:
@@ -256,10 +269,24 @@ class BatchedEnv:
         done = term | trunc
         finals = gymnasium_finals if self._kind == "gymnasium" else maniskill_finals
         final_obs, final_info = finals(info, obs, done)
+        self._since_rotation += 1
+        if self.rotate_every is not None and self._since_rotation >= self.rotate_every:
+            obs, info, trunc, done, final_info = self._rotate(obs, info, final_info, term, trunc, done)
         out = _batched_info(info, self.num_envs, self.device)
         out.update(final_obs=final_obs, final_info=final_info, done_mask=done,
                    episode=self._episode_metrics(reward, done, final_info))
         return obs, reward, term, trunc, out
+
+    def _rotate(self, obs, info, final_info, term, trunc, done):
+        """Reset every env into new houses; episodes in flight end truncated, their finals being
+        the current observation (already in ``final_obs`` where not done) and info."""
+        current = _batched_info(info, self.num_envs, self.device)
+        merged = {k: torch.where(done.reshape(-1, *[1] * (v.ndim - 1)), final_info[k].to(v.device).reshape(v.shape), v)
+                  if k in final_info else v for k, v in current.items()}
+        obs, info = self._vec.reset(options={"new_houses": True})
+        self._since_rotation = 0
+        trunc = trunc | ~term
+        return _clone(obs), info, trunc, term | trunc, merged
 
     def _episode_metrics(self, reward, done, final_info) -> dict[str, torch.Tensor]:
         self._returns += reward
@@ -328,7 +355,7 @@ def _batch_results(results) -> Any:
 
 # ---------------------------------------------------------------------------- factory
 def make_vector_env(task: str, num_envs: int, seed: int = 0, backend: str = "auto", split: str | None = None,
-                    **env_kwargs) -> BatchedEnv:
+                    rotate_every: int | None = None, **env_kwargs) -> BatchedEnv:
     """Make ``num_envs`` envs of ``task`` (short name or gym id) as one :class:`BatchedEnv`.
 
     Args:
@@ -338,6 +365,8 @@ def make_vector_env(task: str, num_envs: int, seed: int = 0, backend: str = "aut
         backend: ``cpu`` (worker processes; in-process for one env), ``gpu`` (one ``physx_cuda``
             env) or ``auto`` (``gpu`` when CUDA is available).
         split: scene split passed to the task (its default when None).
+        rotate_every: steps between forced house rotations (module doc); default: the schedule's
+            period on the GPU path with more than one env, never otherwise.
         **env_kwargs: passed to ``gym.make`` of each env (``image_size``, ``episodes``,
             ``max_episode_steps``, ...); ``num_envs`` and ``sim_backend`` are set here.
     """
@@ -358,6 +387,9 @@ def make_vector_env(task: str, num_envs: int, seed: int = 0, backend: str = "aut
         raise RuntimeError("backend='gpu' needs CUDA (torch.cuda.is_available() is False); use backend='cpu'")
 
     if backend == "cpu" and num_envs > 1:
+        if rotate_every is not None:
+            raise ValueError("rotate_every is for the GPU path (one env of many sub-scenes); CPU workers change "
+                             "houses on their own resets")
         lp_threads = max(1, (os.cpu_count() or 1) // num_envs)  # the cores shared among the workers
         fns = [_WorkerEnvFn(env_id, dict(env_kwargs), lp_threads) for _ in range(num_envs)]
         vec = _AsyncVectorEnv(fns, shared_memory=False, context="forkserver",
@@ -374,7 +406,9 @@ def make_vector_env(task: str, num_envs: int, seed: int = 0, backend: str = "aut
         sim = "physx_cuda" if backend == "gpu" else "physx_cpu"
         base = gym.make(env_id, num_envs=num_envs, sim_backend=sim, **env_kwargs)
         vec = ManiSkillVectorEnv(base, auto_reset=True, ignore_terminations=False, record_metrics=False)
-        env = BatchedEnv(vec, "maniskill", env_id, vec.device)
+        if rotate_every is None and backend == "gpu" and num_envs > 1:
+            rotate_every = base.unwrapped.schedule.rotation_period(env_kwargs.get("max_episode_steps") or 500)
+        env = BatchedEnv(vec, "maniskill", env_id, vec.device, rotate_every=rotate_every)
     try:
         env.reset(seed=seed)
     except BaseException:

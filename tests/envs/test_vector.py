@@ -212,3 +212,24 @@ def test_worker_env_freezes_long_lived_objects():
     frozen = queue.get(timeout=300)
     proc.join(timeout=60)
     assert frozen > 100_000  # torch, mani_skill, sapien, crl_bench... are in the permanent generation
+
+
+def test_house_rotation_of_the_gpu_path_runs_on_the_cpu_backend():
+    """The GPU path's forced rotation, on a 1-env ManiSkill env on physx_cpu (the same code path)."""
+    env = make_vector_env("explore", 1, seed=0, backend="cpu", rotate_every=4, split="pretrain", image_size=32,
+                          max_episode_steps=50)
+    try:
+        base = env._vec.unwrapped
+        houses = [list(base.loaded_houses)]
+        for step in range(1, 9):
+            _, _, term, trunc, info = env.step(torch.tensor([MOVE_FORWARD]))
+            rotated = step % 4 == 0
+            assert bool(info["done_mask"][0]) == rotated and bool(trunc[0]) == rotated and not bool(term[0])
+            if rotated:
+                assert float(info["episode"]["length"][0]) == 4 and float(info["episode"]["tiles_visited"][0]) >= 1
+                houses.append(list(base.loaded_houses))
+        assert len(houses) == 3 and houses[0] != houses[1] != houses[2]  # new houses at every rotation
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="rotate_every is for the GPU path"):
+        make_vector_env("explore", 2, backend="cpu", rotate_every=4)
