@@ -54,7 +54,7 @@ def measure(task: str, backend: str, num_envs: int, size: int, steps: int, warmu
     t0 = time.perf_counter()
     envs = make_vector_env(task, num_envs, seed=seed, backend=backend, image_size=size)
     try:
-        obs = envs.reset(seed=seed)
+        obs, _ = envs.reset(seed=seed)
         make_s = time.perf_counter() - t0
         gen = torch.Generator().manual_seed(seed)
 

@@ -12,6 +12,9 @@ augmentation" (issue 12). Columns:
 - ``pixel_diversity``: mean RMS distance (levels in [0, 1]) between the 16x16 grey thumbnails of
   256 frame pairs drawn from the rollout; 0 for a rollout of one repeated frame, ~0.2-0.3 for
   unrelated views. A cheap pixel-level stand-in for the paper's LPIPS diversity;
+- ``lpips_diversity``: the paper's measure where the user gives local LPIPS weights
+  (``PretrainConfig.lpips_vgg_weights`` and ``lpips_lin_weights``, :mod:`crl_bench.lpips`): mean
+  LPIPS-VGG distance of 64 frame pairs of the rollout, drawn as for ``pixel_diversity``;
 - ``crl_reward_rollout``: the CRL reward ``1 - z1.z2`` (raw, before normalisation) of the method's
   SimCLR model on the rollout's frames, also for methods that never use it (random, counts, atc);
   the rollout's houses are the houses the model is being trained on;
@@ -85,6 +88,13 @@ def _final(info: dict, key: str, done: torch.Tensor) -> torch.Tensor:
     return cur
 
 
+def _pairs(n: int, pairs: int, seed: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """``pairs`` random index pairs (i, j) of distinct frames among ``n``, deterministic for a seed."""
+    g = torch.Generator().manual_seed(seed)
+    i = torch.randint(0, n, (pairs,), generator=g)
+    return i, (i + torch.randint(1, n, (pairs,), generator=g)) % n  # never the same frame
+
+
 def pixel_diversity(frames: torch.Tensor, pairs: int = 256, seed: int = 0) -> float:
     """Mean RMS distance between 16x16 grey thumbnails of ``pairs`` random frame pairs (uint8
     (..., H, W, 3)); values in [0, 1]. Deterministic for a seed."""
@@ -93,10 +103,19 @@ def pixel_diversity(frames: torch.Tensor, pairs: int = 256, seed: int = 0) -> fl
         return 0.0
     grey = to_float_chw(flat.cpu()).mean(dim=1, keepdim=True)
     thumbs = F.adaptive_avg_pool2d(grey, 16).flatten(1)
-    g = torch.Generator().manual_seed(seed)
-    i = torch.randint(0, len(thumbs), (pairs,), generator=g)
-    j = (i + torch.randint(1, len(thumbs), (pairs,), generator=g)) % len(thumbs)  # never the same frame
+    i, j = _pairs(len(thumbs), pairs, seed)
     return float(((thumbs[i] - thumbs[j]) ** 2).mean(dim=1).sqrt().mean())
+
+
+def lpips_diversity(lpips, frames: torch.Tensor, pairs: int = 64, seed: int = 0) -> float:
+    """Mean LPIPS distance (:class:`crl_bench.lpips.LPIPS`) of ``pairs`` random frame pairs of uint8
+    (..., H, W, 3) frames; deterministic for a seed."""
+    flat = frames.reshape(-1, *frames.shape[-3:])
+    if flat.shape[0] < 2:
+        return 0.0
+    i, j = _pairs(flat.shape[0], pairs, seed)
+    x = to_float_chw(flat.cpu())
+    return float(lpips(x[i], x[j]).mean())
 
 
 def simclr_model(method):

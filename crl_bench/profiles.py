@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+from pathlib import Path
 
 
 @dataclass(frozen=True)
@@ -155,6 +156,12 @@ class PretrainConfig(PPOConfig):
     """ATC momentum (EMA) rate of the target encoder."""
     atc_lr: float = 1e-3
     """ATC learning rate."""
+    lpips_vgg_weights: str | None = None
+    """torchvision's VGG16 ImageNet weights file (``vgg16-397923af.pth``): with ``lpips_lin_weights``,
+    the diagnostics log ``lpips_diversity``, the paper's LPIPS diversity of each rollout's frames
+    (nothing is downloaded; None: only the pixel-level ``pixel_diversity``)."""
+    lpips_lin_weights: str | None = None
+    """The LPIPS linear layers file (the ``lpips`` package's ``weights/v0.1/vgg.pth``)."""
     # --- bookkeeping
     extra: dict = field(default_factory=dict)
     """Free-form notes stored in the manifest."""
@@ -166,6 +173,12 @@ class PretrainConfig(PPOConfig):
                 raise ValueError(f"{name}={getattr(self, name)!r} is not one of {', '.join(valid)}")
         if not isinstance(self.house_steps, int) or self.house_steps < 0:
             raise ValueError(f"house_steps must be an int >= 0, got {self.house_steps!r}")
+        if (self.lpips_vgg_weights is None) != (self.lpips_lin_weights is None):
+            raise ValueError("LPIPS needs both lpips_vgg_weights and lpips_lin_weights (or neither)")
+        for name in ("lpips_vgg_weights", "lpips_lin_weights"):
+            path = getattr(self, name)
+            if path is not None and not Path(path).is_file():
+                raise ValueError(f"{name}: no file {path!r} (LPIPS weights are read from local files only)")
 
 
 REWARD_NORM_STATS = ("return_std", "reward_std", "rollout_return_var")

@@ -87,11 +87,13 @@ def test_pretrain_flags_override_only_what_is_given(monkeypatch):
     from crl_bench.profiles import get_profile
 
     seen = {}
-    monkeypatch.setattr(crl_bench.pretrain, "run_pretraining", lambda cfg, out, **kw: seen.update(cfg=cfg, out=out) or {})
+    monkeypatch.setattr(crl_bench.pretrain, "run_pretraining",
+                        lambda cfg, out, **kw: seen.update(cfg=cfg, out=out) or {})
     assert main(["pretrain", "--profile", "smoke", "--method", "rnd", "--house-steps", "7", "--wandb",
                  "--no-stop-ends-episode", "--set", "rep_updates=3"]) == 0
     cfg, smoke = seen["cfg"], get_profile("smoke")
-    assert (cfg.method, cfg.house_steps, cfg.wandb, cfg.stop_ends_episode, cfg.rep_updates) == ("rnd", 7, True, False, 3)
+    got = (cfg.method, cfg.house_steps, cfg.wandb, cfg.stop_ends_episode, cfg.rep_updates)
+    assert got == ("rnd", 7, True, False, 3)
     assert cfg.replace(method="crl", house_steps=smoke.house_steps, wandb=False, stop_ends_episode=True,
                        rep_updates=smoke.rep_updates) == smoke  # nothing else moved from the profile
     assert str(seen["out"]).endswith("rnd-smoke-s0")

@@ -16,6 +16,7 @@
 
 from __future__ import annotations
 
+import gymnasium as gym
 import numpy as np
 import torch
 from mani_skill.utils.registration import register_env
@@ -43,6 +44,11 @@ class ImageNavEnv(NavEnv):
     @classmethod
     def goal_cells(cls, house, grid, goal):
         return point_goal_cells(grid, goal)
+
+    @classmethod
+    def goal_space(cls, image_size):
+        """The RGB view rendered at the goal, the size of the agent's view."""
+        return {cls.GOAL_KEY: gym.spaces.Box(0, 255, (image_size, image_size, 3), np.uint8)}
 
     def _init_goals(self, env_idx, episodes):
         s = self.image_size

@@ -13,6 +13,7 @@ Nothing in ``step`` loops over environments in Python, so the same code runs one
 from __future__ import annotations
 
 import math
+from functools import cached_property
 
 import gymnasium as gym
 import numpy as np
@@ -128,6 +129,22 @@ class NavEnv(StateMixin, HouseCameraMixin, BaseEnv):
         self.action_space = (self.single_action_space if self.num_envs == 1
                              else gym.spaces.MultiDiscrete([len(ACTION_NAMES)] * self.num_envs))
         self._orig_single_action_space = self.single_action_space
+
+    @classmethod
+    def goal_space(cls, image_size: int) -> dict[str, gym.Space]:
+        """Task hook: the goal observation's space (``{GOAL_KEY: space}``; none without a goal key)."""
+        return {}
+
+    @classmethod
+    def observation_space_for(cls, image_size: int) -> gym.spaces.Dict:
+        """The unbatched observation space at ``image_size``, known without building the env."""
+        rgb = gym.spaces.Box(0, 255, (image_size, image_size, 3), np.uint8)
+        return gym.spaces.Dict({"rgb": rgb, **cls.goal_space(image_size)})
+
+    @cached_property
+    def single_observation_space(self) -> gym.spaces.Dict:
+        """The declared space (:meth:`observation_space_for`), not one inferred from a sample."""
+        return self.observation_space_for(self.image_size)
 
     @property
     def fixed_episodes(self) -> list[Episode] | None:

@@ -18,6 +18,7 @@
 
 from __future__ import annotations
 
+import gymnasium as gym
 import numpy as np
 import torch
 from mani_skill.utils.registration import register_env
@@ -83,6 +84,11 @@ class ObjectNavEnv(NavEnv):
     @classmethod
     def goal_cells(cls, house, grid, goal):
         return view_point_cells(house, grid, goal["category"])
+
+    @classmethod
+    def goal_space(cls, image_size):
+        """The goal category's index into :data:`crl_bench.scenes.furniture.CATEGORIES`."""
+        return {cls.GOAL_KEY: gym.spaces.Box(0, len(CATEGORIES) - 1, (1,), np.int64)}
 
     def _init_goals(self, env_idx, episodes):
         if not hasattr(self, "goal_category") or self.goal_category.shape[0] != self.num_envs:

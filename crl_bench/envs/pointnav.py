@@ -16,6 +16,7 @@
 
 from __future__ import annotations
 
+import gymnasium as gym
 import numpy as np
 import torch
 from mani_skill.utils.registration import register_env
@@ -53,6 +54,12 @@ class PointNavEnv(NavEnv):
     @classmethod
     def goal_cells(cls, house, grid, goal):
         return point_goal_cells(grid, goal)
+
+    @classmethod
+    def goal_space(cls, image_size):
+        """Distance (m, >= 0) and angle (rad, [-pi, pi]) of the goal."""
+        return {cls.GOAL_KEY: gym.spaces.Box(np.array([0.0, -np.pi], np.float32), np.array([np.inf, np.pi], np.float32),
+                                             dtype=np.float32)}
 
     def _init_goals(self, env_idx, episodes):
         if not hasattr(self, "goal_position") or self.goal_position.shape[0] != self.num_envs:

@@ -1,15 +1,21 @@
 """Batched crl-bench envs with one interface on CPU (worker processes) and GPU (one batched env).
 
-``make_vector_env("pointnav", 8)`` returns a :class:`BatchedEnv`: observations are dicts of
-batched torch tensors, ``step`` auto-resets finished envs *in the same step* and reports the
-finished episodes in ``info``::
+``make_vector_env("pointnav", 8)`` returns a :class:`BatchedEnv`, a gymnasium ``VectorEnv`` with
+``SAME_STEP`` auto-reset whose observations are dicts of batched torch tensors: ``step``
+auto-resets finished envs *in the same step* and reports the finished episodes in ``info`` the
+gymnasium way (a ``_key`` mask beside each entry that only some envs have) with ManiSkill's
+``record_metrics`` names::
 
+    obs, info = env.reset(seed=0)
     obs, reward, terminated, truncated, info = env.step(actions)   # actions: (N,) int
-    info["done_mask"]            # (N,) bool: terminated | truncated
+    info["_final_obs"]           # (N,) bool: the env finished an episode this step (terminated | truncated)
     info["final_obs"]            # dict of (N, ...): the last observation where done (obs elsewhere)
-    info["episode"]              # dict of (N,) float32, valid where done: success, spl, softspl,
-                                 # distance_to_goal, tiles_visited (those the task has), length, return
+    info["final_info"]           # dict of (N,): the task info of that last step (``_final_info`` mask)
+    info["episode"]              # dict of (N,) float32, valid where ``info["_episode"]``: return,
+                                 # episode_len, and the task's metrics (success, spl, softspl,
+                                 # distance_to_goal, tiles_visited: those the task has)
     info["elapsed_steps"], ...   # the current (post-reset) per-env info of the task
+    info["done_mask"]            # the same mask as ``_final_obs`` (kept for readability)
 
 Backends:
 
@@ -37,8 +43,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 from gymnasium.vector import AsyncVectorEnv, AutoresetMode
-from gymnasium.vector.async_vector_env import AsyncState
-from gymnasium.vector.utils import batch_space, create_empty_array
+from gymnasium.vector.utils import batch_space
 
 from crl_bench.registry import task_id
 
@@ -82,23 +87,31 @@ def make_worker_env(env_id: str, env_kwargs: dict, lp_threads: int | None = None
 
 
 class _SpaceStub(gym.Env):
-    """What the parent's ``AsyncVectorEnv`` builds instead of a real env (its spaces come later)."""
+    """What the parent's ``AsyncVectorEnv`` builds instead of a real env: the task's declared spaces
+    (:meth:`NavEnv.observation_space_for`), which gymnasium then checks against every worker's."""
 
-    observation_space = gym.spaces.Dict({})
-    action_space = gym.spaces.Discrete(1)
+    metadata = {"autoreset_mode": AutoresetMode.SAME_STEP}
+
+    def __init__(self, observation_space: gym.Space, action_space: gym.Space):
+        self.observation_space, self.action_space = observation_space, action_space
 
 
-class _FailedEnv(gym.Env):
-    """Stands in for a worker env whose creation raised: re-raises on first use.
+class _FailedEnv(_SpaceStub):
+    """Stands in for a worker env whose creation raised: re-raises on first use (the first reset).
 
     gymnasium's worker builds its env outside its error handling, so a failing constructor would
     reach the parent as a bare broken pipe; raised from a command, it comes back with its message.
     """
 
-    observation_space, action_space = _SpaceStub.observation_space, _SpaceStub.action_space
-
-    def __init__(self, exc: BaseException):
+    def __init__(self, exc: BaseException, observation_space: gym.Space, action_space: gym.Space):
+        super().__init__(observation_space, action_space)
         self.exc = exc
+
+    def reset(self, *args, **kwargs):
+        raise self.exc
+
+    def step(self, *args, **kwargs):
+        raise self.exc
 
     def get_wrapper_attr(self, name: str):
         raise self.exc
@@ -111,7 +124,7 @@ class _WorkerEnvFn:
     """Picklable env factory: the real env in a worker, a :class:`_SpaceStub` in the parent.
 
     ``AsyncVectorEnv`` calls its first factory in the parent to learn the spaces; building a real
-    env there would cost seconds and a renderer, so :class:`_AsyncVectorEnv` asks the workers.
+    env there would cost seconds and a renderer, so the stub declares them.
     """
 
     def __init__(self, env_id: str, env_kwargs: dict, lp_threads: int | None = None):
@@ -120,31 +133,24 @@ class _WorkerEnvFn:
 
     def __call__(self) -> gym.Env:
         if os.getpid() == self.parent_pid:
-            return _SpaceStub()
+            return _SpaceStub(*declared_spaces(self.env_id, self.env_kwargs))
         try:
             return make_worker_env(self.env_id, self.env_kwargs, self.lp_threads)
         except Exception as exc:
-            return _FailedEnv(exc)
+            return _FailedEnv(exc, *declared_spaces(self.env_id, self.env_kwargs))
 
 
-class _AsyncVectorEnv(AsyncVectorEnv):
-    """``AsyncVectorEnv`` that takes its spaces from the started workers (needs ``shared_memory=False``)."""
+def declared_spaces(env_id: str, env_kwargs: dict) -> tuple[gym.spaces.Dict, gym.spaces.Discrete]:
+    """The unbatched observation and action spaces of an env, from its class (no env is built)."""
+    import inspect
 
-    def _check_spaces(self):
-        try:
-            obs_spaces = self.call("observation_space")  # waits for every worker to build its env
-            act_spaces = self.call("action_space")
-            if any(s != obs_spaces[0] for s in obs_spaces) or any(s != act_spaces[0] for s in act_spaces):
-                raise RuntimeError(f"workers disagree on their spaces: {obs_spaces} {act_spaces}")
-        except BaseException:
-            self._state = AsyncState.DEFAULT  # a worker that died mid-call leaves the state pending
-            self.close(terminate=True)
-            raise
-        self.single_observation_space, self.single_action_space = obs_spaces[0], act_spaces[0]
-        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
-        self.action_space = batch_space(self.single_action_space, self.num_envs)
-        self.observations = create_empty_array(self.single_observation_space, n=self.num_envs, fn=np.zeros)
-        self.spaces_from_workers = True
+    from crl_bench.embodiment import ACTION_NAMES
+    from crl_bench.envs.nav_base import NavEnv
+    from crl_bench.registry import task_class
+
+    cls = task_class(env_id)
+    size = env_kwargs.get("image_size", inspect.signature(NavEnv.__init__).parameters["image_size"].default)
+    return cls.observation_space_for(size), gym.spaces.Discrete(len(ACTION_NAMES))
 
 
 # ---------------------------------------------------------------------------- conversions
@@ -196,8 +202,8 @@ def maniskill_finals(info: dict, obs: dict[str, torch.Tensor], done: torch.Tenso
 
 
 # ---------------------------------------------------------------------------- the batched env
-class BatchedEnv:
-    """N crl-bench envs behind one batched-tensor interface (see the module docstring).
+class BatchedEnv(gym.vector.VectorEnv):
+    """N crl-bench envs as one gymnasium ``VectorEnv`` of batched tensors (see the module docstring).
 
     Built by :func:`make_vector_env`; ``vec`` is a gymnasium vector env with ``SAME_STEP``
     auto-reset over numpy envs (``kind="gymnasium"``) or a ``ManiSkillVectorEnv`` (``kind="maniskill"``).
@@ -212,29 +218,31 @@ class BatchedEnv:
         """Steps between forced full resets into new houses (the GPU path; None: never)."""
         self._since_rotation = 0
         self._vec, self._kind, self.task = vec, kind, task
+        self.metadata = {**getattr(vec, "metadata", {}), "autoreset_mode": AutoresetMode.SAME_STEP}
         self.num_envs: int = vec.num_envs
         self.device = torch.device(device)
         self.single_observation_space: gym.spaces.Dict = vec.single_observation_space
         self.single_action_space: gym.spaces.Space = vec.single_action_space
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._returns = torch.zeros(self.num_envs, device=self.device)
         self._lengths = torch.zeros(self.num_envs, dtype=torch.long, device=self.device)
         self._metric_keys: tuple[str, ...] | None = None
-        self.closed = False
 
-    def reset(self, seed: int | None = None) -> dict[str, torch.Tensor]:
-        """Reset every env (env i seeded ``seed + i``); returns the batched first observations."""
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """Reset every env (env i seeded ``seed + i``); returns ``(obs, info)``, batched."""
         if self._kind == "gymnasium":
-            obs, info = self._vec.reset(seed=seed)
+            obs, info = self._vec.reset(seed=seed, options=options)
             obs = _obs_to_torch(obs)
         else:
             seeds = None if seed is None else [int(seed) + i for i in range(self.num_envs)]
-            obs, info = self._vec.reset(seed=seeds)
+            obs, info = self._vec.reset(seed=seeds, options=options or {})
             obs = _clone(obs)
         self._metric_keys = tuple(k for k in METRIC_KEYS if k in info)
         self._returns.zero_()
         self._lengths.zero_()
         self._since_rotation = 0
-        return obs
+        return obs, _batched_info(info, self.num_envs, self.device)
 
     def _check_actions(self, actions) -> torch.Tensor:
         a = torch.as_tensor(actions)
@@ -251,8 +259,8 @@ class BatchedEnv:
         """Step every env with ``actions`` (N,) int; finished envs are reset in the same step.
 
         Returns ``(obs, reward (N,) float32, terminated (N,) bool, truncated (N,) bool, info)``;
-        ``info`` holds ``done_mask``, ``final_obs``, ``final_info``, ``episode`` and the current
-        per-env task info (see the module docstring).
+        ``info`` holds ``final_obs``, ``final_info``, ``episode`` with their ``_`` masks, ``done_mask``
+        and the current per-env task info (see the module docstring).
         """
         if self._metric_keys is None:
             raise RuntimeError("call reset() before step()")
@@ -273,8 +281,8 @@ class BatchedEnv:
         if self.rotate_every is not None and self._since_rotation >= self.rotate_every:
             obs, info, trunc, done, final_info = self._rotate(obs, info, final_info, term, trunc, done)
         out = _batched_info(info, self.num_envs, self.device)
-        out.update(final_obs=final_obs, final_info=final_info, done_mask=done,
-                   episode=self._episode_metrics(reward, done, final_info))
+        out.update(final_obs=final_obs, _final_obs=done, final_info=final_info, _final_info=done, done_mask=done,
+                   episode=self._episode_metrics(reward, done, final_info), _episode=done)
         return obs, reward, term, trunc, out
 
     def _rotate(self, obs, info, final_info, term, trunc, done):
@@ -297,7 +305,7 @@ class BatchedEnv:
             if k in final_info:
                 v[done] = final_info[k].to(self.device).reshape(self.num_envs)[done].float()
             episode[k] = v
-        episode["length"] = self._lengths.float()
+        episode["episode_len"] = self._lengths.float()
         episode["return"] = self._returns.clone()
         self._returns[done] = 0.0
         self._lengths[done] = 0
@@ -325,11 +333,9 @@ class BatchedEnv:
             return float(torch.as_tensor(t, dtype=torch.float64).mean())
         return 0.0
 
-    def close(self) -> None:
-        """Close the envs (and worker processes); idempotent."""
-        if not self.closed:
-            self.closed = True
-            self._vec.close()
+    def close_extras(self, **kwargs) -> None:
+        """Close the envs and worker processes (``close()``, idempotent, calls this once)."""
+        self._vec.close()
 
     def __enter__(self) -> BatchedEnv:
         return self
@@ -392,11 +398,7 @@ def make_vector_env(task: str, num_envs: int, seed: int = 0, backend: str = "aut
                              "houses on their own resets")
         lp_threads = max(1, (os.cpu_count() or 1) // num_envs)  # the cores shared among the workers
         fns = [_WorkerEnvFn(env_id, dict(env_kwargs), lp_threads) for _ in range(num_envs)]
-        vec = _AsyncVectorEnv(fns, shared_memory=False, context="forkserver",
-                              autoreset_mode=AutoresetMode.SAME_STEP)
-        if not getattr(vec, "spaces_from_workers", False):  # a gymnasium without the _check_spaces hook
-            vec.close(terminate=True)
-            raise RuntimeError("this gymnasium version's AsyncVectorEnv does not call _check_spaces")
+        vec = AsyncVectorEnv(fns, shared_memory=False, context="forkserver", autoreset_mode=AutoresetMode.SAME_STEP)
         env = BatchedEnv(vec, "gymnasium", env_id, "cpu")
     else:
         from mani_skill.vector.wrappers.gymnasium import ManiSkillVectorEnv
@@ -410,7 +412,7 @@ def make_vector_env(task: str, num_envs: int, seed: int = 0, backend: str = "aut
             rotate_every = base.unwrapped.schedule.rotation_period(env_kwargs.get("max_episode_steps") or 500)
         env = BatchedEnv(vec, "maniskill", env_id, vec.device, rotate_every=rotate_every)
     try:
-        env.reset(seed=seed)
+        env.reset(seed=seed)  # a worker env that failed to build raises its error here
     except BaseException:
         env.close()
         raise

@@ -28,7 +28,14 @@ from tqdm import tqdm
 
 from crl_bench import tracking
 from crl_bench.checkpoint import CheckpointError, load_state, save_state
-from crl_bench.diagnostics import RolloutDiagnostics, heldout_frames, pixel_diversity, reward_profile, simclr_model
+from crl_bench.diagnostics import (
+    RolloutDiagnostics,
+    heldout_frames,
+    lpips_diversity,
+    pixel_diversity,
+    reward_profile,
+    simclr_model,
+)
 from crl_bench.embodiment import ACTION_NAMES
 from crl_bench.envs.vector import BatchedEnv
 from crl_bench.methods.base import Method
@@ -40,6 +47,9 @@ from crl_bench.rl.ppo_math import IntrinsicRewardScaler, ppo_losses
 from crl_bench.rl.storage import RolloutStorage, obs_spec_from_batch
 
 CHECKPOINT = "checkpoint/state.safetensors"
+
+EPISODE_LOG_NAMES = {"episode_len": "length"}
+"""``info["episode"]`` keys (ManiSkill's names) logged under another name (``episode_length``)."""
 
 
 class NonFiniteError(RuntimeError):
@@ -100,7 +110,7 @@ class PPOTrainer:
             (self.run_dir / "config.json").write_text(json.dumps(asdict(self.cfg), indent=2))
         if resume and (self.run_dir / CHECKPOINT).exists():
             self.load_checkpoint()
-        obs = self.envs.reset(seed=distributed.worker_seed(self.cfg.seed) + 1000 * self.update_idx)
+        obs, _ = self.envs.reset(seed=distributed.worker_seed(self.cfg.seed) + 1000 * self.update_idx)
         if self.method is not None and getattr(self.method, "needs_warmup", False):
             obs = self._warmup(obs)
         storage = RolloutStorage(self.cfg.rollout_steps, self.num_envs, obs_spec_from_batch(obs),
@@ -194,8 +204,8 @@ class PPOTrainer:
             storage.insert(_to(next_obs, self.device), new_state, actions, log_probs, values, reward, done,
                            trunc, bootstrap)
             for k, v in info["episode"].items():
-                if bool(done.any()):
-                    finished.setdefault(k, []).extend(v[done].float().tolist())
+                if bool(done.any()):  # logged as episode_<name>: episode_length, episode_return, ...
+                    finished.setdefault(EPISODE_LOG_NAMES.get(k, k), []).extend(v[done].float().tolist())
         arrived_all = self._arrived_frames(storage, finals) if per_rollout or diag is not None else None
         self._last_arrived = arrived_all if diag is not None else None  # read by _reward_diagnostics
         if intrinsic:
@@ -242,6 +252,12 @@ class PPOTrainer:
         the rollout's arrived frames, which :meth:`collect` keeps for this."""
         frames, self._last_arrived = self._last_arrived, None
         out = {"pixel_diversity": pixel_diversity(frames, seed=self.update_idx)}
+        if getattr(self.cfg, "lpips_vgg_weights", None):
+            if getattr(self, "_lpips", None) is None:
+                from crl_bench.lpips import LPIPS
+
+                self._lpips = LPIPS(self.cfg.lpips_vgg_weights, self.cfg.lpips_lin_weights)
+            out["lpips_diversity"] = lpips_diversity(self._lpips, frames, seed=self.update_idx)
         model = simclr_model(self.method)
         if model is None:
             return out

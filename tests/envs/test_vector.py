@@ -75,7 +75,7 @@ def fake_batched(kind: str) -> BatchedEnv:
 @pytest.mark.parametrize("kind", ["gymnasium", "maniskill"])
 def test_conversion_with_fake_env(kind):
     env = fake_batched(kind)
-    obs = env.reset(seed=0)
+    obs, _ = env.reset(seed=0)
     assert obs["rgb"].shape == (3, 2, 2, 3) and obs["rgb"].dtype == torch.uint8
     # env 0 stops at its 2nd step, the others truncate at step 4
     for t in range(1, 5):
@@ -85,7 +85,7 @@ def test_conversion_with_fake_env(kind):
         done = info["done_mask"]
         assert torch.equal(done, term | trunc)
         ep = info["episode"]
-        assert set(ep) == {"success", "spl", "tiles_visited", "length", "return"}
+        assert set(ep) == {"success", "spl", "tiles_visited", "episode_len", "return"}
         for i in torch.nonzero(done).flatten().tolist():
             assert info["final_obs"]["goal"][i, 1] == (2 if i == 0 else 4)  # the last step of the episode
             assert obs["goal"][i, 1] == 0 and info["elapsed_steps"][i] == 0  # already the next episode
@@ -93,11 +93,11 @@ def test_conversion_with_fake_env(kind):
             assert torch.equal(info["final_obs"]["rgb"][i], obs["rgb"][i])
         if t == 2:
             assert done.tolist() == [True, False, False] and term[0] and not trunc[0]
-            assert ep["success"][0] == 1 and ep["spl"][0] == 0.5 and ep["length"][0] == 2 and ep["return"][0] == 1
+            assert ep["success"][0] == 1 and ep["spl"][0] == 0.5 and ep["episode_len"][0] == 2 and ep["return"][0] == 1
             assert ep["tiles_visited"][0] == 3
         if t == 4:
             assert done.tolist() == [False, True, True] and trunc[1:].all() and not term.any()
-            assert ep["success"][1:].tolist() == [0, 0] and ep["length"][1:].tolist() == [4, 4]
+            assert ep["success"][1:].tolist() == [0, 0] and ep["episode_len"][1:].tolist() == [4, 4]
             assert ep["return"][1:].tolist() == [4, 12]
     assert obs["goal"][0].tolist() == [2, 2]  # env 0 is 2 steps into its 2nd episode
     with pytest.raises(ValueError, match="shape"):
@@ -108,6 +108,11 @@ def test_conversion_with_fake_env(kind):
         env.step(torch.tensor([0, 6, 1]))
     env.close()
     env.close()
+
+
+def test_a_worker_env_that_fails_to_build_names_its_error():
+    with pytest.raises(ValueError, match="unknown split"):
+        make_vector_env("explore", 2, backend="cpu", split="nope", image_size=32)
 
 
 def test_make_vector_env_errors():
@@ -142,12 +147,15 @@ def pointnav1():
 def test_processes_reset_and_seeding(explore2):
     assert explore2.num_envs == 2 and explore2.device == torch.device("cpu")
     assert explore2.single_action_space == gym.spaces.Discrete(6)
-    a = explore2.reset(seed=7)
+    assert isinstance(explore2, gym.vector.VectorEnv) and explore2.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
+    assert explore2.observation_space == batch_space(explore2.single_observation_space, 2)
+    a, info = explore2.reset(seed=7)
+    assert info["elapsed_steps"].tolist() == [0, 0]
     assert set(a) == {"rgb"} and a["rgb"].shape == (2, 64, 64, 3) and a["rgb"].dtype == torch.uint8
     assert a["rgb"].float().std() > 1.0
     assert not torch.equal(a["rgb"][0], a["rgb"][1]), "workers seeded seed+i must differ"
     assert torch.equal(explore2.call("render_rgb"), a["rgb"])
-    b = explore2.reset(seed=7)
+    b, _ = explore2.reset(seed=7)
     assert torch.equal(a["rgb"], b["rgb"])
 
 
@@ -158,11 +166,12 @@ def test_processes_truncate_and_autoreset(explore2):
         obs, reward, term, trunc, info = explore2.step(torch.randint(0, 6, (2,), generator=gen))
         assert obs["rgb"].shape == (2, 64, 64, 3) and reward.shape == (2,) and not term.any()
         assert trunc.tolist() == [t % 10 == 0] * 2, "max_episode_steps=10 must truncate (not terminate)"
-        assert torch.equal(info["done_mask"], trunc)
+        assert torch.equal(info["done_mask"], trunc) and torch.equal(info["_final_obs"], trunc)
+        assert torch.equal(info["_episode"], trunc) and torch.equal(info["_final_info"], trunc)
         assert info["elapsed_steps"].tolist() == [t % 10] * 2  # 0: reset in the same step
         if t % 10 == 0:
             ep = info["episode"]
-            assert "success" not in ep and ep["length"].tolist() == [10, 10]
+            assert "success" not in ep and ep["episode_len"].tolist() == [10, 10]
             assert (ep["tiles_visited"] >= 1).all()
             # explore's dense reward is coverage: 0.1 per tile after the start tile
             assert torch.allclose(ep["return"].float(), 0.1 * (ep["tiles_visited"].float() - 1), atol=1e-4)
@@ -176,15 +185,15 @@ def test_processes_truncate_and_autoreset(explore2):
 
 def test_in_process_stop_terminates(pointnav1):
     assert pointnav1.num_envs == 1
-    first = pointnav1.reset(seed=0)
+    first, _ = pointnav1.reset(seed=0)
     assert first["rgb"].shape == (1, 64, 64, 3) and first["pointgoal_with_gps_compass"].shape == (1, 2)
     oracle = pointnav1.call("oracle_action")
     assert oracle.shape == (1,) and 0 <= int(oracle[0]) < 6
     obs, reward, term, trunc, info = pointnav1.step(torch.tensor([STOP]))
     assert term.tolist() == [True] and trunc.tolist() == [False] and info["done_mask"].tolist() == [True]
     ep = info["episode"]
-    assert set(ep) == {"success", "spl", "softspl", "distance_to_goal", "tiles_visited", "length", "return"}
-    assert ep["success"][0] == 0 and ep["spl"][0] == 0 and ep["length"][0] == 1 and ep["distance_to_goal"][0] > 0
+    assert set(ep) == {"success", "spl", "softspl", "distance_to_goal", "tiles_visited", "episode_len", "return"}
+    assert ep["success"][0] == 0 and ep["spl"][0] == 0 and ep["episode_len"][0] == 1 and ep["distance_to_goal"][0] > 0
     assert torch.allclose(info["final_obs"]["pointgoal_with_gps_compass"], first["pointgoal_with_gps_compass"])
     assert info["elapsed_steps"].tolist() == [0]
     assert not torch.equal(obs["pointgoal_with_gps_compass"], first["pointgoal_with_gps_compass"])
@@ -226,7 +235,7 @@ def test_house_rotation_of_the_gpu_path_runs_on_the_cpu_backend():
             rotated = step % 4 == 0
             assert bool(info["done_mask"][0]) == rotated and bool(trunc[0]) == rotated and not bool(term[0])
             if rotated:
-                assert float(info["episode"]["length"][0]) == 4 and float(info["episode"]["tiles_visited"][0]) >= 1
+                assert float(info["episode"]["episode_len"][0]) == 4 and float(info["episode"]["tiles_visited"][0]) >= 1
                 houses.append(list(base.loaded_houses))
         assert len(houses) == 3 and houses[0] != houses[1] != houses[2]  # new houses at every rotation
     finally:

@@ -41,10 +41,10 @@ class NoiseEnv:
         self.digest += float(rgb.float().mean())
         return {"rgb": rgb}
 
-    def reset(self, seed: int | None = None) -> dict:
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
         self.gen.manual_seed(int(seed or 0))
         self.t.zero_()
-        return self._obs()
+        return self._obs(), {}
 
     def step(self, actions: torch.Tensor):
         self.t += 1
@@ -53,7 +53,7 @@ class NoiseEnv:
         obs = self._obs()
         term = torch.zeros_like(trunc)
         info = {"done_mask": trunc.clone(), "final_obs": obs,
-                "episode": {"length": torch.full((self.num_envs,), HORIZON)}}
+                "episode": {"episode_len": torch.full((self.num_envs,), HORIZON)}}
         return obs, (actions == 1).float(), term, trunc, info
 
     def close(self) -> None:

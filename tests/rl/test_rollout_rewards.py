@@ -33,7 +33,7 @@ def _rewards(per_rollout: bool, tmp_path, **overrides) -> torch.Tensor:
     envs = FinalFrameEnv(3)
     trainer = PPOTrainer(cfg, envs, policy, method, tmp_path / f"{per_rollout}{sorted(overrides)}", intrinsic=True,
                          device=torch.device("cpu"))
-    obs = envs.reset(seed=0)
+    obs, _ = envs.reset(seed=0)
     storage = RolloutStorage(cfg.rollout_steps, 3, obs_spec_from_batch(obs), hidden_size=16)
     storage.reset(obs, policy.initial_state(3))
     trainer.collect(storage)
