@@ -55,10 +55,11 @@ def run_pretraining(cfg: PretrainConfig, out: Path, resume: bool = False, weight
     split = "train" if cls.kind == "downstream" else cfg.split
     env_kwargs = {"max_episode_steps": cfg.max_episode_steps, "image_size": cfg.image_size}
     info = task_info(task)
+    env_kwargs["min_steps_per_house"] = cfg.house_steps  # houses kept for cfg.house_steps steps (habitat)
     if info.has_goal:
         env_kwargs["episodes"] = "random"  # downstream training draws fresh episodes in the train houses
-    else:  # the exploration schedule: houses kept for cfg.house_steps steps, STOP as cfg says
-        env_kwargs.update(min_steps_per_house=cfg.house_steps, stop_ends_episode=cfg.stop_ends_episode)
+    else:  # the exploration schedule: STOP as cfg says
+        env_kwargs["stop_ends_episode"] = cfg.stop_ends_episode
     envs = make_vector_env(task, cfg.num_envs, seed=distributed.worker_seed(cfg.seed), backend=cfg.backend,
                            split=split, **env_kwargs)
     try:

@@ -118,7 +118,10 @@ class PretrainConfig(PPOConfig):
     """Steps an env spends in a house before it loads another; the episodes in between start at new
     random poses of the same house, so places are revisited and can become familiar (habitat-lab's
     ``ENVIRONMENT.ITERATOR_OPTIONS.MAX_SCENE_REPEAT_STEPS: 10000``, which the authors' habitat fork
-    keeps; the paper is silent). 0: a new house every episode (crl-bench before issue 12)."""
+    keeps; the paper is silent). 0: a new house every episode (crl-bench before issue 12). Also the
+    house schedule of the ``pointnav`` method's PointNav training (habitat applies the setting to
+    every task; before, that method loaded a new house on every episode, ~16 s an update at
+    ``small`` once its episodes shortened to ~10 steps)."""
     stop_ends_episode: bool = True
     """STOP ends an exploration episode (the authors pretrain inside habitat's PointNav, where STOP
     ends it; the paper is silent). False: STOP is a no-op that keeps the view (before issue 12)."""
