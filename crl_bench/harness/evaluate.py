@@ -78,6 +78,7 @@ class EpisodeRecord:
     seed: int
     start_geodesic_distance: float
     positions: list[list[float]]
+    """The agent's position after reset and after every step, the env's float32 values as they are."""
     actions: list[int]
     success: float | None
     spl: float | None
@@ -85,6 +86,8 @@ class EpisodeRecord:
     distance_to_goal: float | None
     tiles_visited: float
     steps: int
+    path_length: float | None = None
+    """The path length the env summed for SPL (float32 step lengths), so SPL recomputes exactly."""
 
 
 def _unbatch(obs: dict) -> dict:
@@ -145,9 +148,10 @@ def _run_episodes(env: gym.Env, agent: Agent, episode_indices: list, seed: int, 
         records.append(EpisodeRecord(
             task=base.TASK_NAME, split=base.split, episode_id=ep.episode_id, seed=seed,
             start_geodesic_distance=float(base.start_distance[0]),
-            positions=[[round(p[0], 4), round(p[1], 4)] for p in positions], actions=actions,
+            positions=positions, actions=actions,
             **{m: (float(info[m][0]) if m in info else None) for m in METRIC_KEYS},
-            tiles_visited=float(info["tiles_visited"][0]), steps=len(actions)))
+            tiles_visited=float(info["tiles_visited"][0]), steps=len(actions),
+            path_length=float(info["path_length"][0]) if "path_length" in info else None))
     return records
 
 
@@ -166,12 +170,26 @@ def write_records(records: list[EpisodeRecord], path: Path) -> None:
             f.write(json.dumps(r.__dict__) + "\n")
 
 
-def recompute_spl(record: dict, success_distance: float) -> float:
-    """SPL from an ``episodes.jsonl`` record: path length from the positions, success as stored."""
+def logged_path_length(record: dict) -> float:
+    """The path length of an ``episodes.jsonl`` record: the env's sum where logged, else the sum of
+    the Euclidean steps between the logged positions."""
+    if record.get("path_length") is not None:
+        return float(record["path_length"])
     pos = np.asarray(record["positions"], dtype=np.float64)
-    p = float(np.linalg.norm(np.diff(pos, axis=0), axis=1).sum())
-    l = record["start_geodesic_distance"]
+    return float(np.linalg.norm(np.diff(pos, axis=0), axis=1).sum())
+
+
+def recompute_spl(record: dict, success_distance: float | None = None) -> float:
+    """SPL (habitat's ``S * l / max(l, p)``) from an ``episodes.jsonl`` record, success as stored.
+    (``success_distance`` is not needed: success is in the record; kept for old callers.)"""
+    l, p = record["start_geodesic_distance"], logged_path_length(record)
     return float(record["success"]) * l / max(l, p)
+
+
+def recompute_softspl(record: dict) -> float:
+    """SoftSPL (habitat's ``max(0, 1 - d_T / l) * l / max(l, p)``) from an ``episodes.jsonl`` record."""
+    l, p = record["start_geodesic_distance"], logged_path_length(record)
+    return max(0.0, 1.0 - record["distance_to_goal"] / l) * l / max(l, p)
 
 
 def make_eval_env(task: str, split: str, **kwargs) -> gym.Env:

@@ -6,12 +6,21 @@ from __future__ import annotations
 import json
 import math
 
+import numpy as np
 import pytest
 from conftest import shared_env
 
 from crl_bench.checkpoint import CheckpointError, save_encoder
 from crl_bench.harness.downstream import PolicyAgent, build_policy, eval_episode_indices
-from crl_bench.harness.evaluate import OracleAgent, RandomAgent, evaluate, recompute_spl, summarize, write_records
+from crl_bench.harness.evaluate import (
+    OracleAgent,
+    RandomAgent,
+    evaluate,
+    recompute_softspl,
+    recompute_spl,
+    summarize,
+    write_records,
+)
 from crl_bench.harness.run import run
 from crl_bench.harness.tables import aggregate, find_cells, markdown_table
 from crl_bench.models.encoders import make_encoder
@@ -80,9 +89,15 @@ def test_oracle_through_the_evaluator_on_test_episodes_and_spl_from_jsonl(tmp_pa
     write_records(records, tmp_path / "episodes.jsonl")
     for line in open(tmp_path / "episodes.jsonl"):
         rec = json.loads(line)
-        assert recompute_spl(rec, 0.2) == pytest.approx(rec["spl"], abs=1e-4)
+        assert abs(recompute_spl(rec) - rec["spl"]) < 1e-6 and abs(recompute_softspl(rec) - rec["softspl"]) < 1e-6
+        steps = np.linalg.norm(np.diff(np.asarray(rec["positions"]), axis=0), axis=1).sum()
+        assert abs(steps - rec["path_length"]) < 1e-4  # the positions add up to the env's path length
     rand = evaluate(env, RandomAgent(seed=1), range(10), progress=False)
     assert summarize(rand)["success"] <= 0.1
+    write_records(rand, tmp_path / "random.jsonl")
+    for line in open(tmp_path / "random.jsonl"):  # failures and partial progress recompute too
+        rec = json.loads(line)
+        assert abs(recompute_spl(rec) - rec["spl"]) < 1e-6 and abs(recompute_softspl(rec) - rec["softspl"]) < 1e-6
 
 
 def test_aggregate_mean_and_standard_error():
