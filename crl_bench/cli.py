@@ -10,6 +10,7 @@ from typing import Annotated, Literal
 import tyro
 
 from crl_bench.config_flags import bool_flags, expand_bool_flags, flags_class, set_fields
+from crl_bench.leaderboard.commands import leaderboard
 from crl_bench.profiles import DownstreamConfig, PretrainConfig
 
 PretrainFlags = flags_class(PretrainConfig)
@@ -391,7 +392,7 @@ def probe_data(out: Path = Path("runs/probe_data"), image_size: int = 64, seed: 
 COMMANDS = {
     "doctor": doctor, "scene": scene, "episodes": episodes, "evaluate": evaluate,
     "pretrain": pretrain, "plot-pretrain": plot_pretrain, "run": run, "table": table, "plot": plot,
-    "probe": probe, "probe-data": probe_data,
+    "probe": probe, "probe-data": probe_data, "leaderboard": leaderboard,
 }
 
 

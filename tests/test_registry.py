@@ -44,7 +44,8 @@ def test_a_new_task_is_one_class():
 
 
 @pytest.mark.parametrize("module", ["crl_bench", "crl_bench.checkpoint", "crl_bench.harness.tables",
-                                    "crl_bench.registry", "crl_bench.probes.report", "crl_bench.embodiment"])
+                                    "crl_bench.registry", "crl_bench.probes.report", "crl_bench.embodiment",
+                                    "crl_bench.leaderboard.validate", "crl_bench.leaderboard.store"])
 def test_light_modules_do_not_import_the_simulator(module):
     code = f"import sys, {module}; print(any(m in sys.modules for m in ('mani_skill', 'sapien')))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)

@@ -1,0 +1,71 @@
+"""``crl-bench leaderboard`` (and ``python leaderboard/submit.py``): check, submit, show, remove, page."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Literal
+
+import tyro
+
+from crl_bench.leaderboard import page as P
+from crl_bench.leaderboard import store
+from crl_bench.leaderboard.suite import get_suite
+
+DEFAULT_DB = Path("leaderboard/leaderboard.sqlite")
+"""The database of the repository's board."""
+DEFAULT_WORK = Path("leaderboard/work")
+"""Where evaluations run (cells, shared probe data); ignored by git."""
+
+
+def leaderboard(action: Annotated[Literal["check", "submit", "show", "remove", "page"], tyro.conf.Positional],
+                target: Annotated[str | None, tyro.conf.Positional] = None,
+                name: str | None = None, suite: str = "small", db: Path = DEFAULT_DB, work: Path = DEFAULT_WORK,
+                out: Path = Path("leaderboard/page"), baseline: bool = False) -> int:
+    """The leaderboard: validate, evaluate and rank submitted encoders (no submitted code runs).
+
+    Args:
+        action: check DIR (validation only, seconds); submit DIR --name NAME (validate, evaluate,
+            store); show (the ranked table); remove ID; page --out DIR (index.html + leaderboard.md).
+        target: the encoder directory (check, submit) or the row id (remove).
+        name: the submission's name (submit).
+        suite: the evaluation suite (small, smoke).
+        db: the SQLite database.
+        work: the evaluation's working directory (finished cells are resumed).
+        out: the page's directory (page).
+        baseline: mark the row as a baseline of ``baselines/`` (submit).
+    """
+    s = get_suite(suite)
+    if action in ("check", "submit"):
+        from crl_bench.leaderboard.validate import check
+
+        if target is None:
+            raise ValueError(f"leaderboard {action} needs the encoder directory: crl-bench leaderboard {action} DIR")
+        sub = check(target, input_sizes=(s.input_size,))
+        print(f"ok: {sub.architecture}, {sub.input_size} px, sha256 {sub.sha256[:16]}")
+        if action == "check":
+            return 0
+        if not name:
+            raise ValueError("leaderboard submit needs --name NAME")
+        from crl_bench.leaderboard.suite import evaluate
+        from crl_bench.probes.data import code_version
+
+        metrics = evaluate(sub, s, work)
+        row_id = store.add(db, {"name": name, "sha256": sub.sha256, "architecture": sub.architecture,
+                                "input_size": sub.input_size, "code_version": code_version(), "profile": s.profile,
+                                "suite_version": s.version, "baseline": baseline, "metrics": metrics})
+        print(f"stored as id {row_id}")
+        action = "show"
+    if action == "remove":
+        if target is None or not str(target).isdigit():
+            raise ValueError("leaderboard remove needs the row id: crl-bench leaderboard remove ID")
+        store.remove(db, int(target))
+        print(f"removed {target}")
+        return 0
+    rows = store.rows(db, s.version)
+    if action == "page":
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "leaderboard.md").write_text(P.markdown(rows, s.primary, s.version))
+        print(f"wrote {P.write_page(rows, s.primary, s.version, out / 'index.html')} and {out / 'leaderboard.md'}")
+        return 0
+    print(P.markdown(rows, s.primary, s.version))
+    return 0

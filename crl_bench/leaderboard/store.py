@@ -1,0 +1,90 @@
+"""The leaderboard's database: one SQLite file in WAL mode, one row per evaluated submission.
+
+A row is written once, in one transaction, after its evaluation finished: a crash mid-evaluation
+leaves no half row (the finished cells stay on disk and the next ``submit`` resumes them). Writers
+wait for each other (``busy_timeout``), so two submissions evaluated at the same time both land.
+Each row keeps its provenance: the weights' sha256, the code version, the profile, the suite
+version, the date, and every metric (JSON).
+"""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+from contextlib import closing
+from datetime import datetime, timezone
+from pathlib import Path
+
+SCHEMA = """
+CREATE TABLE IF NOT EXISTS submissions (
+    id INTEGER PRIMARY KEY AUTOINCREMENT,
+    name TEXT NOT NULL,
+    sha256 TEXT NOT NULL,
+    architecture TEXT NOT NULL,
+    input_size INTEGER NOT NULL,
+    code_version TEXT NOT NULL,
+    profile TEXT NOT NULL,
+    suite_version TEXT NOT NULL,
+    created TEXT NOT NULL,
+    baseline INTEGER NOT NULL DEFAULT 0,
+    metrics TEXT NOT NULL,
+    UNIQUE (name, sha256, suite_version)
+)
+"""
+COLUMNS = ("id", "name", "sha256", "architecture", "input_size", "code_version", "profile", "suite_version",
+           "created", "baseline", "metrics")
+
+
+class StoreError(ValueError):
+    """A request the database cannot satisfy (an unknown id, a name clash); the message says why."""
+
+
+def connect(path: str | Path) -> sqlite3.Connection:
+    """Open (creating) the database at ``path`` in WAL mode."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    con = sqlite3.connect(path, timeout=60.0, isolation_level=None)
+    con.execute("PRAGMA journal_mode=WAL")
+    con.execute("PRAGMA busy_timeout=60000")
+    con.execute(SCHEMA)
+    return con
+
+
+def add(path: str | Path, row: dict) -> int:
+    """Insert a finished submission's row (``COLUMNS`` but ``id``/``created``); returns its id.
+    The same name, weights and suite version again returns the existing row's id unchanged."""
+    with closing(connect(path)) as con:
+        con.execute("BEGIN IMMEDIATE")
+        try:
+            found = con.execute("SELECT id FROM submissions WHERE name=? AND sha256=? AND suite_version=?",
+                                (row["name"], row["sha256"], row["suite_version"])).fetchone()
+            if found is not None:
+                con.execute("COMMIT")
+                return int(found[0])
+            values = {**row, "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+                      "metrics": json.dumps(row["metrics"], sort_keys=True), "baseline": int(row.get("baseline", 0))}
+            cols = [c for c in COLUMNS if c != "id"]
+            cur = con.execute(f"INSERT INTO submissions ({', '.join(cols)}) VALUES ({', '.join('?' * len(cols))})",
+                              [values[c] for c in cols])
+            con.execute("COMMIT")
+            return int(cur.lastrowid)
+        except BaseException:
+            con.execute("ROLLBACK")
+            raise
+
+
+def rows(path: str | Path, suite_version: str | None = None) -> list[dict]:
+    """Every row (of one suite version), metrics decoded."""
+    if not Path(path).exists():
+        return []
+    with closing(connect(path)) as con:
+        query = "SELECT * FROM submissions" + (" WHERE suite_version=?" if suite_version else "") + " ORDER BY id"
+        out = con.execute(query, (suite_version,) if suite_version else ()).fetchall()
+    return [{**dict(zip(COLUMNS, r)), "metrics": json.loads(r[COLUMNS.index("metrics")])} for r in out]
+
+
+def remove(path: str | Path, row_id: int) -> None:
+    """Delete row ``row_id``; StoreError when there is none."""
+    with closing(connect(path)) as con:
+        if con.execute("DELETE FROM submissions WHERE id=?", (int(row_id),)).rowcount == 0:
+            raise StoreError(f"no submission with id {row_id} in {path} (crl-bench leaderboard show lists them)")

@@ -1,0 +1,142 @@
+"""The leaderboard: bad submissions refused with named errors and the store unchanged; concurrent
+writers; a real smoke-suite submission from check to a ranked row on the page, reproduced."""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+from html.parser import HTMLParser
+
+import pytest
+import torch
+from safetensors.torch import load_file, save_file
+
+from crl_bench.checkpoint import save_encoder
+from crl_bench.cli import main
+from crl_bench.leaderboard import store
+from crl_bench.leaderboard import validate as V
+from crl_bench.leaderboard.page import markdown, write_page
+from crl_bench.models.encoders import make_encoder
+
+
+def encoder_dir(path, size=64, seed=0):
+    torch.manual_seed(seed)
+    save_encoder(path, make_encoder("small_cnn", size), {"method": "test"})
+    return path
+
+
+def _edit_manifest(d, **changes):
+    m = json.loads((d / "manifest.json").read_text())
+    m.update(changes)
+    (d / "manifest.json").write_text(json.dumps(m))
+
+
+def _edit_tensors(d, fn):
+    t = load_file(d / "encoder.safetensors")
+    fn(t)
+    save_file(t, d / "encoder.safetensors")
+    _edit_manifest(d, encoder_sha256=None)
+
+
+def _first_float(t):
+    return next(k for k, v in t.items() if v.is_floating_point() and v.ndim > 1)
+
+
+BAD = {
+    "not a directory": (lambda d: (d / "x").write_text("x") and d / "x", "not a directory"),
+    "no manifest": (lambda d: (encoder_dir(d) / "manifest.json").unlink() or d, "no manifest.json"),
+    "pickle renamed": (lambda d: torch.save({"w": torch.ones(2)}, encoder_dir(d) / "encoder.safetensors") or d,
+                       "pickle or torch zip"),
+    "truncated": (lambda d: (encoder_dir(d) / "encoder.safetensors").write_bytes(
+        (d / "encoder.safetensors").read_bytes()[:300]) and d, "corrupt"),
+    "unknown architecture": (lambda d: _edit_manifest(encoder_dir(d), architecture="vit_h") or d, "vit_h"),
+    "bad schema": (lambda d: _edit_manifest(encoder_dir(d), input_size="big") or d, "input_size"),
+    "wrong shape": (lambda d: _edit_tensors(encoder_dir(d), lambda t: t.update(
+        {_first_float(t): torch.zeros(3, 3)})) or d, "shape"),
+    "non-finite": (lambda d: _edit_tensors(encoder_dir(d), lambda t: t[_first_float(t)].fill_(float("nan"))) or d,
+                   "non-finite"),
+    "unsupported size": (lambda d: encoder_dir(d, size=48), "input_size 48"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_bad_submissions_are_refused_by_name_and_store_nothing(case, tmp_path, capsys):
+    make, message = BAD[case]
+    (tmp_path / "sub").mkdir()
+    target = make(tmp_path / "sub")
+    db = tmp_path / "lb.sqlite"
+    assert main(["leaderboard", "submit", str(target), "--name", "x", "--suite", "smoke", "--db", str(db),
+                 "--work", str(tmp_path / "work")]) == 2
+    assert message in capsys.readouterr().err
+    assert store.rows(db) == [] and not (tmp_path / "work").exists()
+
+
+def test_size_limit(tmp_path, monkeypatch):
+    monkeypatch.setattr(V, "MAX_BYTES", 1000)
+    with pytest.raises(V.SubmissionError, match="limit"):
+        V.check(encoder_dir(tmp_path / "sub"))
+
+
+def _writer(db, k):
+    for i in range(10):
+        store.add(db, {"name": f"w{k}-{i}", "sha256": "s", "architecture": "a", "input_size": 64, "code_version": "c",
+                       "profile": "p", "suite_version": "v", "metrics": {"m": float(i)}})
+
+
+def test_concurrent_writers_both_land(tmp_path):
+    db = tmp_path / "lb.sqlite"
+    ctx = mp.get_context("spawn")
+    procs = [ctx.Process(target=_writer, args=(db, k)) for k in range(2)]
+    for p in procs:
+        p.start()
+    for p in procs:
+        p.join(120)
+    assert [p.exitcode for p in procs] == [0, 0]
+    assert len(store.rows(db, "v")) == 20
+    with pytest.raises(store.StoreError, match="no submission with id 999"):
+        store.remove(db, 999)
+
+
+class _Cells(HTMLParser):
+    def __init__(self):
+        super().__init__()
+        self.rows, self.headers = [], []
+
+    def handle_starttag(self, tag, attrs):
+        attrs = dict(attrs)
+        if tag == "tr" and "data-id" in attrs:
+            self.rows.append(attrs["data-id"])
+        if tag == "th":
+            self.headers.append(attrs.get("data-key"))
+
+
+def test_smoke_submission_from_check_to_a_ranked_row_reproduced(tmp_path, capsys):
+    sub, db, work = encoder_dir(tmp_path / "sub"), tmp_path / "lb.sqlite", tmp_path / "work"
+    args = ["--suite", "smoke", "--db", str(db), "--work", str(work)]
+    assert main(["leaderboard", "check", str(sub), *args]) == 0
+    assert main(["leaderboard", "submit", str(sub), "--name", "random-init", *args]) == 0
+    assert main(["leaderboard", "submit", str(encoder_dir(tmp_path / "other", seed=1)), "--name", "other",
+                 *args]) == 0
+    rows = store.rows(db)
+    assert [r["name"] for r in rows] == ["random-init", "other"] and "pointnav_softspl" in rows[0]["metrics"]
+    again = tmp_path / "again.sqlite"  # the same weights evaluated afresh give the same numbers
+    assert main(["leaderboard", "submit", str(sub), "--name", "random-init", "--suite", "smoke", "--db", str(again),
+                 "--work", str(tmp_path / "work2")]) == 0
+    assert store.rows(again)[0]["metrics"] == rows[0]["metrics"]
+    assert main(["leaderboard", "page", *args, "--out", str(tmp_path / "page")]) == 0
+    parser = _Cells()
+    parser.feed((tmp_path / "page" / "index.html").read_text())
+    assert sorted(parser.rows) == sorted(str(r["id"]) for r in rows) and "pointnav_softspl" in parser.headers
+    assert "smoke-v1" in (tmp_path / "page" / "leaderboard.md").read_text()
+    assert main(["leaderboard", "remove", str(rows[1]["id"]), *args]) == 0
+    assert [r["name"] for r in store.rows(db)] == ["random-init"]
+    capsys.readouterr()
+
+
+def test_markdown_ranks_best_first(tmp_path):
+    rows = [{"id": 1, "name": "a", "baseline": 0, "metrics": {"m": 0.1}},
+            {"id": 2, "name": "b", "baseline": 1, "metrics": {"m": 0.5}}]
+    text = markdown(rows, "m", "v1")
+    assert text.index("| 1 | 2 | b (baseline)") < text.index("| 2 | 1 | a")
+    page = write_page(rows, "m", "v1", tmp_path / "p.html").read_text()
+    assert page.index('data-id="2"') < page.index('data-id="1"') and "title=" in page
