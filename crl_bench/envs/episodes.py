@@ -62,7 +62,14 @@ def load_episodes(task: str, split: str) -> list[Episode]:
     data = json.loads(path.read_text())
     if data.get("format_version") != EPISODE_FORMAT_VERSION:
         raise ValueError(f"{path}: format_version {data.get('format_version')} != {EPISODE_FORMAT_VERSION}")
-    return [Episode.from_dict(e) for e in data["episodes"]]
+    out = []
+    for i, e in enumerate(data.get("episodes", [])):
+        try:
+            out.append(Episode.from_dict(e))
+        except (KeyError, TypeError) as err:
+            raise ValueError(f"{path}: episode {i} is malformed ({type(err).__name__}: {err}); regenerate the set "
+                             f"with crl-bench episodes --task {task} --split {split}") from None
+    return out
 
 
 def _round(x, nd=3):

@@ -24,6 +24,7 @@ from crl_bench import metrics
 from crl_bench.doctor import check_rendering
 from crl_bench.embodiment import ACTION_NAMES, DEFAULT_AGENT, AgentConfig, AgentState, GridBatch, step_agents
 from crl_bench.envs.camera import HouseCameraMixin
+from crl_bench.envs.checks import check_actions, check_env_args, unreachable
 from crl_bench.envs.episodes import Episode
 from crl_bench.envs.oracle import ShortestPathFollower
 from crl_bench.envs.schedule import EpisodeSchedule
@@ -89,14 +90,7 @@ class NavEnv(StateMixin, HouseCameraMixin, BaseEnv):
                  min_steps_per_house: int = 0, slack_reward: float | None = None,
                  torch_threads: int | None = 1, shader: str = DEFAULT_SHADER,
                  robot_uids="none", **kwargs):
-        if not isinstance(image_size, int) or not 16 <= image_size <= 1024:
-            raise ValueError(f"image_size must be an int in [16, 1024], got {image_size!r}")
-        if robot_uids not in ("none", None):
-            raise ValueError(f"crl-bench tasks have no robot; robot_uids must be 'none', got {robot_uids!r}")
-        if kwargs.get("num_envs", 1) > 1 and kwargs.get("sim_backend", "auto") in ("cpu", "physx_cpu"):
-            raise ValueError(
-                f"num_envs={kwargs['num_envs']} needs the GPU backend (sim_backend='physx_cuda'); on "
-                "physx_cpu run one env per process and vectorise with crl_bench.envs.make_vector_env")
+        check_env_args(image_size, robot_uids, self.SUPPORTED_OBS_MODES, kwargs)  # named errors, before any work
         self.split = self.DEFAULT_SPLIT if split is None else split
         self.goal_fields = GoalFields(self.goal_cells, self.AGENT_RADIUS)
         self.schedule = EpisodeSchedule(
@@ -230,13 +224,18 @@ class NavEnv(StateMixin, HouseCameraMixin, BaseEnv):
                                      if self.fixed_episodes is None else None)
         self._init_goals(t, eps)
         d = self.distance_to_goal()
+        if self.HAS_GOAL and bool(torch.isinf(d[t]).any()):  # a hand-edited episode file
+            raise unreachable([eps[k] for k in torch.isinf(d[t]).nonzero().flatten().tolist()], self.TASK_NAME)
         self.start_distance[t] = torch.clamp(d[t], min=1e-6)
         self.prev_distance[t] = d[t]
         self._after_move()
 
     def _set_goal_field(self, i: int, limit: float | None = None) -> None:
         """Load env ``i``'s goal field (limited to ``limit`` unless the full one is cached)."""
-        self.goal_field_batch.set(i, self.houses[i], self.grids[i], self.current_episodes[i].goal, limit)
+        try:
+            self.goal_field_batch.set(i, self.houses[i], self.grids[i], self.current_episodes[i].goal, limit)
+        except ValueError as e:  # a goal off the navigable area (a hand-edited episode file)
+            raise unreachable([self.current_episodes[i]], self.TASK_NAME, str(e)) from None
 
     def load_full_goal_fields(self) -> None:
         """Replace every env's limited goal field by the full one (what the oracle's lookahead needs)."""
@@ -257,13 +256,7 @@ class NavEnv(StateMixin, HouseCameraMixin, BaseEnv):
     # ------------------------------------------------------------------ dynamics
     def _step_action(self, action):
         self.schedule.count_step()
-        a = torch.as_tensor(np.asarray(action) if not torch.is_tensor(action) else action, device=self.device)
-        a = a.reshape(-1).long()
-        if a.numel() != self.num_envs:
-            raise ValueError(f"expected {self.num_envs} action(s), got shape {tuple(a.shape)}")
-        if torch.any((a < 0) | (a >= len(ACTION_NAMES))):
-            raise ValueError(f"actions must be integers in [0, {len(ACTION_NAMES) - 1}] "
-                             f"({', '.join(ACTION_NAMES)}), got {a.tolist()}")
+        a = check_actions(action, self.num_envs, self.device)
         step_agents(self.agent_state, a, self.agent_cfg, self.grid_batch, self.stop_ends_episode)
         self._after_move()
         return a

@@ -48,6 +48,9 @@ from crl_bench.rl.storage import RolloutStorage, obs_spec_from_batch
 
 CHECKPOINT = "checkpoint/state.safetensors"
 
+RESUME_MUST_MATCH = ("task", "image_size", "num_envs", "rollout_steps", "hidden_size", "encoder", "policy_encoder",
+                     "projection_hidden", "rep_batch_size")
+"""Config fields a resumed run must share with its checkpoint (another profile's run differs in them)."""
 EPISODE_LOG_NAMES = {"episode_len": "length"}
 """``info["episode"]`` keys (ManiSkill's names) logged under another name (``episode_length``)."""
 
@@ -105,11 +108,19 @@ class PPOTrainer:
     # ------------------------------------------------------------------ main loop
     def train(self, resume: bool = False, progress: bool = True, stop_after: int | None = None) -> dict:
         """Run to ``cfg.total_frames`` (or ``stop_after`` more updates, to simulate a kill)."""
-        self.run_dir.mkdir(parents=True, exist_ok=True)
+        if self.run_dir.exists() and not self.run_dir.is_dir():
+            raise ValueError(f"the run directory {self.run_dir} is a file; give --out a directory")
+        try:
+            self.run_dir.mkdir(parents=True, exist_ok=True)
+        except PermissionError:
+            raise ValueError(f"cannot create the run directory {self.run_dir} (permission denied); give --out a "
+                             "writable directory") from None
+        if not os.access(self.run_dir, os.W_OK):
+            raise ValueError(f"the run directory {self.run_dir} is not writable; give --out a writable directory")
+        if resume and (self.run_dir / CHECKPOINT).exists():
+            self.load_checkpoint()  # before config.json is written: a foreign checkpoint leaves the directory as it was
         if self.dist.is_main:
             (self.run_dir / "config.json").write_text(json.dumps(asdict(self.cfg), indent=2))
-        if resume and (self.run_dir / CHECKPOINT).exists():
-            self.load_checkpoint()
         obs, _ = self.envs.reset(seed=distributed.worker_seed(self.cfg.seed) + 1000 * self.update_idx)
         if self.method is not None and getattr(self.method, "needs_warmup", False):
             obs = self._warmup(obs)
@@ -398,9 +409,15 @@ class PPOTrainer:
         """Restore from the run's checkpoint (names the problem if it is corrupt or foreign)."""
         path = self.run_dir / CHECKPOINT
         state, meta = load_state(path)
-        if meta.get("config", {}).get("method") != self.cfg.method:
-            raise CheckpointError(f"{path} belongs to method {meta.get('config', {}).get('method')!r}, "
-                                  f"not {self.cfg.method!r}")
+        saved = meta.get("config", {})
+        if saved.get("method") != self.cfg.method:
+            raise CheckpointError(f"{path} belongs to method {saved.get('method')!r}, not {self.cfg.method!r}")
+        differ = [k for k in RESUME_MUST_MATCH if k in saved and saved[k] != getattr(self.cfg, k, saved[k])]
+        if differ:
+            was = ", ".join(f"{k}={saved[k]!r}" for k in differ)
+            now = ", ".join(f"{k}={getattr(self.cfg, k)!r}" for k in differ)
+            raise CheckpointError(f"{path} was made with other settings ({was}; this run: {now}): another profile's "
+                                  "run; resume it with its own profile or use a new --out")
         try:
             if self.policy is not None:
                 self.policy.load_state_dict(state["policy"])
