@@ -26,6 +26,7 @@ from crl_bench.embodiment import ACTION_NAMES, DEFAULT_AGENT, AgentConfig, Agent
 from crl_bench.envs.camera import HouseCameraMixin
 from crl_bench.envs.checks import check_actions, check_env_args, unreachable
 from crl_bench.envs.episodes import Episode
+from crl_bench.envs.goals import GoalFieldsMixin
 from crl_bench.envs.oracle import ShortestPathFollower
 from crl_bench.envs.schedule import EpisodeSchedule
 from crl_bench.envs.state import StateMixin
@@ -34,7 +35,7 @@ from crl_bench.scenes.house import HouseConfig
 from crl_bench.scenes.shading import DEFAULT_SHADER, check_shader
 
 
-class NavEnv(StateMixin, HouseCameraMixin, BaseEnv):
+class NavEnv(StateMixin, GoalFieldsMixin, HouseCameraMixin, BaseEnv):
     """Base class of the crl-bench navigation tasks; subclasses define the goal and metrics.
 
     Args:
@@ -230,26 +231,6 @@ class NavEnv(StateMixin, HouseCameraMixin, BaseEnv):
         self.prev_distance[t] = d[t]
         self._after_move()
 
-    def _set_goal_field(self, i: int, limit: float | None = None) -> None:
-        """Load env ``i``'s goal field (limited to ``limit`` unless the full one is cached)."""
-        try:
-            self.goal_field_batch.set(i, self.houses[i], self.grids[i], self.current_episodes[i].goal, limit)
-        except ValueError as e:  # a goal off the navigable area (a hand-edited episode file)
-            raise unreachable([self.current_episodes[i]], self.TASK_NAME, str(e)) from None
-
-    def load_full_goal_fields(self) -> None:
-        """Replace every env's limited goal field by the full one (what the oracle's lookahead needs)."""
-        self.goal_field_batch.load_full()
-
-    @property
-    def goal_field(self) -> torch.Tensor:
-        """(N, H, W) geodesic distance to each env's goal (:class:`GoalFieldBatch`)."""
-        return self.goal_field_batch.tensor
-
-    @property
-    def _limited_fields(self) -> set[int]:
-        return self.goal_field_batch.limited
-
     def _init_goals(self, env_idx: torch.Tensor, episodes: list[Episode]) -> None:
         """Task hook: set per-env goal tensors for the reset envs."""
 
@@ -260,10 +241,6 @@ class NavEnv(StateMixin, HouseCameraMixin, BaseEnv):
         step_agents(self.agent_state, a, self.agent_cfg, self.grid_batch, self.stop_ends_episode)
         self._after_move()
         return a
-
-    def distance_to_goal(self) -> torch.Tensor:
-        """(N,) geodesic distance of each agent to its goal."""
-        return self.goal_field_batch.distance(self.agent_pos)
 
     def _after_move(self) -> None:
         """Mark the agents' tiles visited, extend the paths, move the camera."""
