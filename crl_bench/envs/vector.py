@@ -45,6 +45,7 @@ import torch
 from gymnasium.vector import AsyncVectorEnv, AutoresetMode
 from gymnasium.vector.utils import batch_space
 
+from crl_bench.metrics import COVERAGE_METRICS, GOAL_METRICS
 from crl_bench.registry import task_id
 
 __all__ = ["BACKENDS", "METRIC_KEYS", "BatchedEnv", "gymnasium_finals", "make_vector_env", "make_worker_env",
@@ -53,7 +54,7 @@ __all__ = ["BACKENDS", "METRIC_KEYS", "BatchedEnv", "gymnasium_finals", "make_ve
 BACKENDS = ("auto", "cpu", "gpu")
 """Valid ``backend`` arguments of :func:`make_vector_env`."""
 
-METRIC_KEYS = ("success", "spl", "softspl", "distance_to_goal", "tiles_visited")
+METRIC_KEYS = GOAL_METRICS + COVERAGE_METRICS
 """Task metrics copied into ``info["episode"]`` when a task provides them."""
 
 _NOT_INFO = ("final_obs", "final_info", "final_observation", "episode", "reconfigure")

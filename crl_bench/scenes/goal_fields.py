@@ -13,6 +13,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
+import torch
 
 GoalCells = Callable[..., np.ndarray]
 """``goal_cells(house, grid, goal) -> (K, 2)`` cells the distance is measured to (a task hook)."""
@@ -92,8 +93,6 @@ class GoalFieldBatch:
     """
 
     def __init__(self, fields: GoalFields, grid_batch):
-        import torch
-
         self.fields, self.grid_batch = fields, grid_batch
         self.tensor = torch.full(grid_batch.shape, float("inf"), device=grid_batch.device)
         """(N, H, W) geodesic distance to each env's goal (``inf`` beyond a limited field)."""
@@ -103,8 +102,6 @@ class GoalFieldBatch:
 
     def set(self, i: int, house, grid, goal: dict, limit: float | None = None) -> None:
         """Load env ``i``'s field of ``goal`` (limited to ``limit`` unless the full one is cached)."""
-        import torch
-
         field = self.fields.field(house, grid, goal, limit=limit)
         self.tensor[i] = float("inf")
         self.tensor[i, : field.shape[0], : field.shape[1]] = torch.as_tensor(field, device=self.tensor.device)
@@ -119,8 +116,6 @@ class GoalFieldBatch:
     def distance(self, xy):
         """(N,) field values at the agents' positions (N, 2); loads the full field of an env whose
         agent stands beyond its limited field (one host sync when any field is limited)."""
-        import torch
-
         d = self.grid_batch.lookup(self.tensor, xy[:, None])[:, 0]
         if self.limited:
             far = [i for i in torch.isinf(d).nonzero().flatten().tolist() if i in self.limited]
