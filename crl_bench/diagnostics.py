@@ -184,3 +184,46 @@ def heldout_frames(run_dir: Path, image_size: int, seed: int = 0) -> torch.Tenso
     np.savez_compressed(tmp, frames=frames)
     tmp.replace(path)
     return torch.from_numpy(frames)
+
+
+class RewardColumns:
+    """The diagnostics' CRL-reward and diversity columns of one rollout (the module docstring's
+    ``pixel_diversity``, ``lpips_diversity`` and ``crl_reward_*``), for a run of ``method``.
+
+    Called on the trainer's representation lane with the model as the rollout's reward used it.
+    """
+
+    def __init__(self, cfg, method, run_dir: Path):
+        self.cfg, self.method, self.run_dir = cfg, method, Path(run_dir)
+        self.heldout: torch.Tensor | None = None
+        self._lpips = None
+
+    def prefetch(self) -> None:
+        """Load or render the held-out frames now (before the loop), if the method has a SimCLR model."""
+        if self.heldout is None and simclr_model(self.method) is not None:
+            self.heldout = heldout_frames(self.run_dir, self.cfg.image_size)
+
+    @torch.no_grad()
+    def __call__(self, frames: torch.Tensor, reward_mean: float, update: int) -> dict[str, float]:
+        """Columns for a rollout's arrived frames (T, N, H, W, 3) uint8, the mean raw reward the
+        policy was paid, and the rollout's update number (from 1; seeds the frame-pair draws)."""
+        seed = update - 1
+        out = {"pixel_diversity": pixel_diversity(frames, seed=seed)}
+        if getattr(self.cfg, "lpips_vgg_weights", None):
+            if self._lpips is None:
+                from crl_bench.lpips import LPIPS
+
+                self._lpips = LPIPS(self.cfg.lpips_vgg_weights, self.cfg.lpips_lin_weights)
+            out["lpips_diversity"] = lpips_diversity(self._lpips, frames, seed=seed)
+        model = simclr_model(self.method)
+        if model is None:
+            return out
+        if self.method.name == "crl":
+            out["crl_reward_rollout"] = reward_mean  # the reward the policy was paid
+        else:
+            out["crl_reward_rollout"] = reward_profile(model, frames.reshape(-1, *frames.shape[-3:]), draws=1)["mean"]
+        self.prefetch()
+        prof = reward_profile(model, self.heldout)
+        out.update(crl_reward_heldout=prof["mean"], crl_reward_aug_std=prof["aug_std"],
+                   crl_reward_frame_std=prof["frame_std"])
+        return out

@@ -138,6 +138,15 @@ class PretrainConfig(PPOConfig):
     CRL-reward columns cost ~0.5 s an update for crl (held-out frames, 4 draws x 64) and ~1 s for
     random (also a pass over the rollout), 0.67x of its 5 representation updates (measured side by
     side, one torch thread); the training itself does not read them."""
+    overlap_representation: bool = True
+    """Run each update's representation step (the method's representation update, then the
+    diagnostics' CRL-reward columns) in a second thread beside the next policy update and
+    collection, so a second CPU core works while the first steps the envs. Exact: neither the
+    policy update nor the collection reads the representation model, the step draws from the
+    method's own generator, and the next rollout's reward waits for it, so ``metrics.csv`` is the
+    same as with False, timing columns aside (tested). Only for methods whose reward is computed per
+    rollout (crl, atc) or without a policy (random), and not under torchrun; checkpoint updates
+    run in sequence. False: in sequence (crl-bench before the change)."""
     normalize_advantages: bool = False
     """Standardise the advantages of each minibatch. Pretraining: off (every config of the authors'
     code sets ``use_normalized_advantage: False``; the paper is silent): standardising a noisy

@@ -7,6 +7,11 @@ let the method train its representation on the rollout's frames; log; checkpoint
 every ``checkpoint_every`` updates. ``resume=True`` continues from the last checkpoint with the
 same frame count. The math (GAE, losses, normalisers) lives in :mod:`crl_bench.rl.ppo_math`.
 
+The work that reads or trains the representation (per-rollout intrinsic rewards, in four parts as
+the rollout fills; the diagnostics' reward columns; the representation update) goes through a
+:class:`~crl_bench.rl.lane.RepresentationLane`: with ``cfg.overlap_representation`` a second
+thread runs it beside the policy update and the next collection, with the same results as inline.
+
 Under ``torchrun`` (:mod:`crl_bench.rl.distributed`) each worker collects from its own envs,
 gradients are averaged over workers (DD-PPO), frames count over all workers, and only rank 0
 writes files.
@@ -28,14 +33,7 @@ from tqdm import tqdm
 
 from crl_bench import tracking
 from crl_bench.checkpoint import CheckpointError, load_state, save_state
-from crl_bench.diagnostics import (
-    RolloutDiagnostics,
-    heldout_frames,
-    lpips_diversity,
-    pixel_diversity,
-    reward_profile,
-    simclr_model,
-)
+from crl_bench.diagnostics import RewardColumns, RolloutDiagnostics
 from crl_bench.embodiment import ACTION_NAMES
 from crl_bench.envs.vector import BatchedEnv
 from crl_bench.methods.base import Method
@@ -43,6 +41,7 @@ from crl_bench.models.policy import ActorCritic
 from crl_bench.profiles import PretrainConfig
 from crl_bench.registry import task_info
 from crl_bench.rl import distributed
+from crl_bench.rl.lane import RepresentationLane
 from crl_bench.rl.ppo_math import IntrinsicRewardScaler, ppo_losses
 from crl_bench.rl.storage import RolloutStorage, obs_spec_from_batch
 
@@ -51,6 +50,8 @@ CHECKPOINT = "checkpoint/state.safetensors"
 RESUME_MUST_MATCH = ("task", "image_size", "num_envs", "rollout_steps", "hidden_size", "encoder", "policy_encoder",
                      "projection_hidden", "rep_batch_size")
 """Config fields a resumed run must share with its checkpoint (another profile's run differs in them)."""
+REWARD_PARTS = 4
+"""A rollout's per-frame intrinsic rewards are computed in this many parts (see ``_reward_part_steps``)."""
 EPISODE_LOG_NAMES = {"episode_len": "length"}
 """``info["episode"]`` keys (ManiSkill's names) logged under another name (``episode_length``)."""
 
@@ -93,7 +94,9 @@ class PPOTrainer:
         self.reward_norm = IntrinsicRewardScaler(self.num_envs, gamma=cfg.gamma,
                                                  stat=getattr(cfg, "reward_norm_stat", "return_std"))
         self.diagnostics = bool(getattr(cfg, "diagnostics", False)) and intrinsic and method is not None
-        self._heldout: torch.Tensor | None = None
+        self.reward_columns = RewardColumns(cfg, method, self.run_dir) if self.diagnostics else None
+        self.lane = RepresentationLane(threaded=False)  # threaded during train() where allowed
+        self._pending = self._bar = None
         self._last_arrived: torch.Tensor | None = None
         self.generator = torch.Generator().manual_seed(distributed.worker_seed(cfg.seed))
         if policy is not None:
@@ -131,38 +134,85 @@ class PPOTrainer:
                    unit="update",
                    desc=f"{self.cfg.method} {self.envs.task}")
         done_updates = 0
-        while self.update_idx < self.num_updates:
-            t0 = time.perf_counter()
-            episodes, reward_mean, timing = self.collect(storage)
-            t1 = time.perf_counter()
-            if self.diagnostics:
-                timing.update(self._reward_diagnostics(storage, reward_mean))
-            logs = self.update_policy(storage) if self.policy is not None else {}
-            if self.method is not None:
-                logs.update(self.method.update(storage.obs["rgb"], storage.dones))
-            self._check_finite(logs)
-            storage.after_update()
-            t2 = time.perf_counter()
-            self.update_idx += 1
-            self.frames += self.frames_per_update
-            row = {"update": self.update_idx, "frames": self.frames, "reward": reward_mean,
-                   "fps": self.frames_per_update / (t2 - t0), "collect_s": t1 - t0, "learn_s": t2 - t1,
-                   **timing, **{f"episode_{k}": v for k, v in episodes.items()}, **logs}
-            self._log(row)
-            bar.update(1)
-            bar.set_postfix({k: f"{row[k]:.3g}" for k in ("fps", "reward", "contrastive_loss",
-                                                             "episode_tiles_visited", "episode_softspl")
-                             if k in row and row[k] == row[k]})
-            if self.update_idx % self.cfg.checkpoint_every == 0 or self.update_idx == self.num_updates:
-                self.save_checkpoint()
-            done_updates += 1
-            if stop_after is not None and done_updates >= stop_after:
-                break
+        self.lane, self._pending, self._bar = RepresentationLane(threaded=self._can_overlap()), None, bar
+        if self.reward_columns is not None:
+            self.reward_columns.prefetch()  # the held-out frames, before the loop
+        try:
+            while self.update_idx < self.num_updates:
+                t0 = time.perf_counter()
+                episodes, reward_mean, timing = self.collect(storage)  # logs the previous update's row
+                t1 = time.perf_counter()
+                logs = self.update_policy(storage) if self.policy is not None else {}
+                self._check_finite(logs, self.update_idx + 1)
+                self.update_idx += 1
+                self.frames += self.frames_per_update
+                row = {"update": self.update_idx, "frames": self.frames, "reward": reward_mean, "fps": 0.0,
+                       "collect_s": t1 - t0, "learn_s": time.perf_counter() - t1,
+                       **timing, **{f"episode_{k}": v for k, v in episodes.items()}, **logs}
+                done_updates += 1
+                frames, self._last_arrived = self._last_arrived, None
+                rgb, dones = storage.obs["rgb"], storage.dones
+                if self.lane.threaded:  # the lane reads them beside the next collection, which refills storage
+                    rgb, dones = rgb.clone(), dones.clone()
+                self._pending = (row, t0, self.lane.submit(self._representation_step, rgb, dones, frames,
+                                                           reward_mean, self.update_idx))
+                checkpoint = self.update_idx % self.cfg.checkpoint_every == 0 or self.update_idx == self.num_updates
+                stop = stop_after is not None and done_updates >= stop_after
+                if checkpoint or stop or not self.lane.threaded:
+                    self._finish_pending()
+                if checkpoint:
+                    self.save_checkpoint()
+                storage.after_update()
+                if stop:
+                    break
+            self._finish_pending()
+        finally:
+            self.lane.close()
+            self.lane = RepresentationLane(threaded=False)
         bar.close()
         if getattr(self, "_wandb_run", None) is not None:
             self._wandb_run.finish()
             self._wandb_run = None
         return {"updates": self.update_idx, "frames": self.frames, "finished": self.update_idx >= self.num_updates}
+
+    def _can_overlap(self) -> bool:
+        """Whether the representation step may run beside the next policy update and collection
+        (``cfg.overlap_representation``): only where neither reads the representation model, i.e.
+        the method's reward is computed once per rollout after it (crl, atc) or there is no policy
+        (random), and not under torchrun (two threads' collectives could interleave)."""
+        m = self.method
+        return (bool(getattr(self.cfg, "overlap_representation", False)) and m is not None
+                and self.dist.world_size == 1 and (m.reward_per_frame or self.policy is None))
+
+    def _representation_step(self, frames, dones, arrived, reward_mean: float, update: int) -> dict:
+        """The method's representation update on a rollout's frames and the diagnostics' reward
+        columns (computed first, with the representation that made the rollout's reward); returns
+        their log columns with their own timing (``rep_s``)."""
+        t = time.perf_counter()
+        logs = self.reward_columns(arrived, reward_mean, update) if self.reward_columns is not None else {}
+        if self.method is not None:
+            logs.update(self.method.update(frames, dones))
+        logs["rep_s"] = time.perf_counter() - t
+        return logs
+
+    def _finish_pending(self) -> None:
+        """Join the pending representation step, check and log its update's row."""
+        if self._pending is None:
+            return
+        row, t0, future = self._pending
+        self._pending = None
+        t = time.perf_counter()
+        logs = future.result()
+        logs["rep_wait_s"] = time.perf_counter() - t
+        self._check_finite(logs, row["update"])
+        row.update(logs)
+        row["fps"] = self.frames_per_update / (time.perf_counter() - t0)
+        self._log(row)
+        if self._bar is not None:
+            self._bar.update(1)
+            self._bar.set_postfix({k: f"{row[k]:.3g}" for k in ("fps", "reward", "contrastive_loss",
+                                                             "episode_tiles_visited", "episode_softspl")
+                             if k in row and row[k] == row[k]})
 
     # ------------------------------------------------------------------ rollout
     @torch.no_grad()
@@ -178,6 +228,8 @@ class PPOTrainer:
         raw_steps: list[torch.Tensor] = []  # per-step raw intrinsic rewards, scaled after the rollout
         finals: list[tuple[int, torch.Tensor, torch.Tensor]] = []  # (step, done mask, final frames)
         diag = RolloutDiagnostics(ACTION_NAMES) if self.diagnostics else None
+        part_steps = self._reward_part_steps() if per_rollout else 0
+        part_start, parts = 0, []  # per-rollout rewards, computed in parts
         for step in range(self.cfg.rollout_steps):
             obs, state, prev_actions, starts = storage.step_inputs()
             if self.policy is not None:
@@ -217,37 +269,60 @@ class PPOTrainer:
             for k, v in info["episode"].items():
                 if bool(done.any()):  # logged as episode_<name>: episode_length, episode_return, ...
                     finished.setdefault(EPISODE_LOG_NAMES.get(k, k), []).extend(v[done].float().tolist())
-        arrived_all = self._arrived_frames(storage, finals) if per_rollout or diag is not None else None
-        self._last_arrived = arrived_all if diag is not None else None  # read by _reward_diagnostics
+            if per_rollout and (step + 1 - part_start == part_steps or step + 1 == self.cfg.rollout_steps):
+                # the representation lane rewards these steps' frames once the previous update trained it
+                part = (self._arrived_frames(storage, finals, part_start, step + 1),
+                        storage.dones[part_start: step + 1].clone())
+                parts.append(self.lane.submit(self._raw_rewards, *part))
+                part_start = step + 1
+        self._finish_pending()  # the previous update's row (its representation step ran before these rewards)
+        self._last_arrived = self._arrived_frames(storage, finals) if diag is not None else None
+        t_wait = 0.0
         if intrinsic:
-            t = time.perf_counter()
-            raw = (self._rollout_raw_rewards(arrived_all, storage.dones) if per_rollout
-                   else torch.stack(raw_steps))
+            if per_rollout:
+                t = time.perf_counter()
+                done_parts = [p.result() for p in parts]
+                t_wait = time.perf_counter() - t
+                raw = torch.cat([r for r, _ in done_parts])
+                t_reward += sum(seconds for _, seconds in done_parts)  # computing them, wherever it ran
+            else:
+                raw = torch.stack(raw_steps)
             self._write_rewards(storage, raw)
             rewards = raw.mean(dim=1).tolist()
-            t_reward += time.perf_counter() - t
         means = {k: sum(v) / len(v) for k, v in finished.items() if v}
         render = self._render_seconds() - render0
-        out = {"env_s": t_env, "render_s": render, "simulate_s": max(0.0, t_env - render), "reward_s": t_reward}
+        out = {"env_s": t_env, "render_s": render, "simulate_s": max(0.0, t_env - render), "reward_s": t_reward,
+               "reward_wait_s": t_wait}
         if diag is not None:
             out.update(diag.summary())
         return means, sum(rewards) / len(rewards), out
 
-    def _arrived_frames(self, storage: RolloutStorage, finals: list) -> torch.Tensor:
-        """(T, N, H, W, 3): the frame each step arrived at (an episode's final frame where it ended)."""
-        frames = storage.arrived_obs["rgb"].clone()
+    def _arrived_frames(self, storage: RolloutStorage, finals: list, start: int = 0,
+                        stop: int | None = None) -> torch.Tensor:
+        """(stop - start, N, H, W, 3), a copy: the frame each step of ``[start, stop)`` arrived at
+        (an episode's final frame where it ended)."""
+        stop = self.cfg.rollout_steps if stop is None else stop
+        frames = storage.arrived_obs["rgb"][start:stop].clone()
         for step, done, final in finals:
-            frames[step][done.to(frames.device)] = final.to(frames.device)
+            if start <= step < stop:
+                frames[step - start][done.to(frames.device)] = final.to(frames.device)
         return frames
 
+    def _reward_part_steps(self) -> int:
+        """Steps per part of a rollout whose intrinsic rewards are computed together: a quarter of
+        the rollout (so the lane can start on the first parts while the rest is collected), and at
+        most ``4 * rep_batch_size`` frames (memory)."""
+        most = max(1, max(self.num_envs, 4 * self.cfg.rep_batch_size) // self.num_envs)
+        return max(1, min(math.ceil(self.cfg.rollout_steps / REWARD_PARTS), most))
+
     @torch.no_grad()
-    def _rollout_raw_rewards(self, frames: torch.Tensor, dones: torch.Tensor) -> torch.Tensor:
-        """The raw intrinsic rewards (T, N) of a whole rollout's arrived frames, in chunks."""
+    def _raw_rewards(self, frames: torch.Tensor, dones: torch.Tensor) -> tuple[torch.Tensor, float]:
+        """The raw intrinsic rewards (S, N) of S steps' arrived frames (S, N, H, W, 3), and the
+        seconds they took (run on the representation lane)."""
+        t = time.perf_counter()
         steps, n = frames.shape[:2]
-        flat, dones = frames.reshape(steps * n, *frames.shape[2:]), dones.reshape(-1)
-        chunk = max(n, 4 * self.cfg.rep_batch_size)
-        return torch.cat([self.method.intrinsic_reward(flat[i: i + chunk], dones[i: i + chunk]).float().cpu()
-                          for i in range(0, len(flat), chunk)]).reshape(steps, n)
+        raw = self.method.intrinsic_reward(frames.reshape(steps * n, *frames.shape[2:]), dones.reshape(-1))
+        return raw.float().cpu().reshape(steps, n), time.perf_counter() - t
 
     def _write_rewards(self, storage: RolloutStorage, raw: torch.Tensor) -> None:
         """Scale raw intrinsic rewards (T, N) (``cfg.reward_norm``) into ``storage.rewards``; with
@@ -256,32 +331,6 @@ class PPOTrainer:
         if getattr(self.cfg, "reward_shuffle", False):
             r = r.reshape(-1)[torch.randperm(r.numel(), generator=self.generator)].reshape(r.shape)
         storage.rewards[:] = r.to(storage.rewards.device, storage.rewards.dtype).reshape(storage.rewards.shape)
-
-    @torch.no_grad()
-    def _reward_diagnostics(self, storage: RolloutStorage, reward_mean: float) -> dict[str, float]:
-        """CRL-reward and diversity columns of the diagnostics (see :mod:`crl_bench.diagnostics`) on
-        the rollout's arrived frames, which :meth:`collect` keeps for this."""
-        frames, self._last_arrived = self._last_arrived, None
-        out = {"pixel_diversity": pixel_diversity(frames, seed=self.update_idx)}
-        if getattr(self.cfg, "lpips_vgg_weights", None):
-            if getattr(self, "_lpips", None) is None:
-                from crl_bench.lpips import LPIPS
-
-                self._lpips = LPIPS(self.cfg.lpips_vgg_weights, self.cfg.lpips_lin_weights)
-            out["lpips_diversity"] = lpips_diversity(self._lpips, frames, seed=self.update_idx)
-        model = simclr_model(self.method)
-        if model is None:
-            return out
-        if self.method.name == "crl":
-            out["crl_reward_rollout"] = reward_mean  # the reward the policy was paid
-        else:
-            out["crl_reward_rollout"] = reward_profile(model, frames.reshape(-1, *frames.shape[-3:]), draws=1)["mean"]
-        if self._heldout is None:
-            self._heldout = heldout_frames(self.run_dir, self.cfg.image_size)
-        prof = reward_profile(model, self._heldout)
-        out.update(crl_reward_heldout=prof["mean"], crl_reward_aug_std=prof["aug_std"],
-                   crl_reward_frame_std=prof["frame_std"])
-        return out
 
     def _random_actions(self) -> torch.Tensor:
         """Uniform random actions (N,); without STOP where STOP would end an exploration episode
@@ -341,10 +390,10 @@ class PPOTrainer:
         return {k: v / count for k, v in sums.items()}
 
     # ------------------------------------------------------------------ bookkeeping
-    def _check_finite(self, logs: dict) -> None:
+    def _check_finite(self, logs: dict, update: int) -> None:
         for k, v in logs.items():
             if isinstance(v, float) and not math.isfinite(v):
-                raise NonFiniteError(f"{k} is {v} at update {self.update_idx + 1}; {self._last_good()}")
+                raise NonFiniteError(f"{k} is {v} at update {update}; {self._last_good()}")
 
     def _last_good(self) -> str:
         path = self.run_dir / CHECKPOINT
