@@ -10,7 +10,7 @@ demo: setup
 
 test: setup
 	$(PYTHON) -m pytest -q tests
-	ruff check crl_bench tests benchmarks
+	ruff check crl_bench tests benchmarks leaderboard
 
 lint:
-	ruff check crl_bench tests benchmarks
+	ruff check crl_bench tests benchmarks leaderboard

@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# crl-bench set-up: the Vulkan CPU renderer (Mesa lavapipe >= 24.3) and the Python package.
+# crl-bench set-up: the Vulkan CPU renderer (Mesa lavapipe >= 24.3), Debian's chromium (the
+# leaderboard page's headless-browser test) and the Python package.
 # Idempotent; safe to run again. Needs root (or sudo) for the system packages.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -8,6 +9,12 @@ SUDO=""
 if [ "$(id -u)" -ne 0 ]; then
   if command -v sudo >/dev/null 2>&1; then SUDO="sudo"; else SUDO=""; fi
 fi
+
+APT_UPDATED=0
+apt_update() {
+  # apt-get update, once per set-up
+  if [ "$APT_UPDATED" -eq 0 ]; then $SUDO apt-get update -q; APT_UPDATED=1; fi
+}
 
 mesa_ok() {
   # true when mesa-vulkan-drivers >= 24.3 is installed
@@ -46,12 +53,12 @@ install_renderer() {
       echo "setup: adding bookworm-backports from $mirror"
       echo "deb $mirror bookworm-backports main" | $SUDO tee /etc/apt/sources.list.d/bookworm-backports.list >/dev/null
     fi
-    $SUDO apt-get update -q
+    apt_update
     # (EGL + llvmpipe: MiniWorld's headless OpenGL, the peer simulator of benchmarks/env_speed.py)
     $SUDO apt-get install -y -q -t bookworm-backports mesa-vulkan-drivers libvulkan1 libegl1 libegl-mesa0 \
       libgl1-mesa-dri
   else
-    $SUDO apt-get update -q
+    apt_update
     $SUDO apt-get install -y -q mesa-vulkan-drivers libvulkan1 libegl1 libegl-mesa0 libgl1-mesa-dri
   fi
   if ! mesa_ok; then
@@ -60,7 +67,25 @@ install_renderer() {
   fi
 }
 
+install_browser() {
+  # Debian's chromium, headless, for tests/leaderboard/test_page_browser.py (driven over the DevTools
+  # pipe; no browser download, no Python package). Without recommends: 25 packages, ~113 MB download,
+  # ~414 MB installed, ~25 s; with them it would pull ~115 desktop packages (upower, printing, ...).
+  if command -v chromium >/dev/null 2>&1; then
+    echo "setup: chromium $(dpkg-query -W -f='${Version}' chromium 2>/dev/null || echo '(not from apt)') already installed"
+    return 0
+  fi
+  if ! command -v apt-get >/dev/null 2>&1; then
+    echo "setup: no apt-get; install Chromium by hand, or the leaderboard page's browser test is skipped (under CI it fails)" >&2
+    return 0
+  fi
+  export DEBIAN_FRONTEND=noninteractive
+  apt_update
+  $SUDO apt-get install -y -q --no-install-recommends chromium
+}
+
 install_renderer
+install_browser
 PY=${PYTHON:-python3}
 # exact versions from constraints.txt (the tested set); pyproject.toml itself keeps ranges
 $PY -m pip install -q -e ".[test]" -c constraints.txt

@@ -1,5 +1,9 @@
-"""The leaderboard as one static HTML file (no server; sortable columns; provenance on hover) and
-as a Markdown table."""
+"""The leaderboard as one static HTML file (no server; the suite version in the header; sortable
+columns; each row's provenance on hover and on click) and as the same table in Markdown.
+
+Both are built from :func:`table`, so the HTML table and the Markdown table have the same columns,
+rows and cell texts (``tests/leaderboard/test_page_browser.py`` compares them in a real browser).
+"""
 
 from __future__ import annotations
 
@@ -7,24 +11,45 @@ import html
 import json
 from pathlib import Path
 
+PROVENANCE = ("id", "name", "sha256", "architecture", "input_size", "code_version", "profile", "suite_version",
+              "created", "baseline")
+"""A row's provenance: what the page shows on hover (a name's tooltip) and on click (below the table)."""
+
 _SCRIPT = """
-document.querySelectorAll('th[data-key]').forEach(function (th) {
+var board = document.getElementById('board');
+board.querySelectorAll('th[data-key]').forEach(function (th) {
   th.addEventListener('click', function () {
-    var table = th.closest('table'), body = table.tBodies[0], idx = th.cellIndex;
+    var body = board.tBodies[0], idx = th.cellIndex;
     var asc = th.dataset.order !== 'asc';
-    table.querySelectorAll('th').forEach(function (h) { delete h.dataset.order; });
+    board.querySelectorAll('th').forEach(function (h) { delete h.dataset.order; });
     th.dataset.order = asc ? 'asc' : 'desc';
     var rows = Array.prototype.slice.call(body.rows);
     rows.sort(function (a, b) {
       var x = a.cells[idx].dataset.value, y = b.cells[idx].dataset.value;
-      var nx = parseFloat(x), ny = parseFloat(y);
-      var c = (isNaN(nx) || isNaN(ny)) ? String(x).localeCompare(String(y)) : nx - ny;
+      if (x === '' || y === '') { return (x === '') - (y === ''); }  // missing values last, either way
+      var nx = Number(x), ny = Number(y);
+      var c = (isNaN(nx) || isNaN(ny)) ? x.localeCompare(y) : nx - ny;
       return asc ? c : -c;
     });
     rows.forEach(function (r) { body.appendChild(r); });
   });
 });
+board.tBodies[0].addEventListener('click', function (e) {
+  var tr = e.target.closest('tr');
+  if (!tr) { return; }
+  var prov = JSON.parse(tr.dataset.provenance), lines = [];
+  Object.keys(prov).forEach(function (k) { lines.push(k + ': ' + prov[k]); });
+  document.getElementById('provenance').textContent = lines.join('\\n');
+  board.querySelectorAll('tr.selected').forEach(function (r) { r.classList.remove('selected'); });
+  tr.classList.add('selected');
+});
 """
+
+_STYLE = ("body{font-family:sans-serif;margin:1.5em}table{border-collapse:collapse}"
+          "td,th{border:1px solid #ccc;padding:3px 8px}th{cursor:pointer;background:#eee;user-select:none}"
+          "th[data-order=asc]::after{content:' \\25B2'}th[data-order=desc]::after{content:' \\25BC'}"
+          "td{text-align:right}td:nth-child(3){text-align:left}tbody tr{cursor:pointer}"
+          "tr.selected{background:#ffd}#provenance{background:#f6f6f6;padding:.5em;min-height:1em}")
 
 
 def ranked(rows: list[dict], primary: str) -> list[dict]:
@@ -37,44 +62,73 @@ def metric_keys(rows: list[dict]) -> list[str]:
     return sorted({k for r in rows for k in r["metrics"]})
 
 
-def markdown(rows: list[dict], primary: str, suite_version: str) -> str:
-    """The ranked table in Markdown."""
+def provenance(row: dict) -> dict:
+    """The :data:`PROVENANCE` fields of a store row."""
+    return {k: (bool(row.get(k)) if k == "baseline" else row.get(k)) for k in PROVENANCE}
+
+
+def table(rows: list[dict], primary: str) -> tuple[list[str], list[tuple[dict, list[str], list]]]:
+    """The ranked table both outputs show: the column names (``rank``, ``id``, ``name``, then every
+    metric) and, best first, ``(row, cell texts, sort values)`` (a missing metric: ``-``, ``""``)."""
     keys = metric_keys(rows)
-    lines = [f"Suite {suite_version}; ranked by {primary} (higher is better).", "",
-             "| rank | id | name | " + " | ".join(keys) + " |", "|---:|---:|---|" + "---:|" * len(keys)]
+    out = []
     for n, r in enumerate(ranked(rows, primary), 1):
-        cells = [f"{r['metrics'][k]:.3f}" if k in r["metrics"] else "-" for k in keys]
-        name = r["name"] + (" (baseline)" if r["baseline"] else "")
-        lines.append(f"| {n} | {r['id']} | {name} | " + " | ".join(cells) + " |")
+        texts = [str(n), str(r["id"]), r["name"] + (" (baseline)" if r["baseline"] else "")]
+        values: list = [n, r["id"], r["name"]]
+        for k in keys:
+            v = r["metrics"].get(k)
+            texts.append("-" if v is None else f"{v:.3f}")
+            values.append("" if v is None else float(v))
+        out.append((r, texts, values))
+    return ["rank", "id", "name", *keys], out
+
+
+def markdown(rows: list[dict], primary: str, suite_version: str) -> str:
+    """The ranked table in Markdown (the page's table), then each row's provenance."""
+    header, body = table(rows, primary)
+    lines = [f"Suite {suite_version}; ranked by {primary} (higher is better).", "",
+             "| " + " | ".join(header) + " |", "|---:|---:|---|" + "---:|" * (len(header) - 3)]
+    lines += ["| " + " | ".join(t.replace("|", "\\|") for t in texts) + " |" for _, texts, _ in body]
+    if body:
+        lines += ["", "Provenance:", "", "| id | sha256 | architecture | input | code version | profile | date |",
+                  "|---:|---|---|---:|---|---|---|"]
+        for p in (provenance(r) for r, _, _ in body):
+            lines.append(f"| {p['id']} | `{p['sha256']}` | {p['architecture']} | {p['input_size']} | "
+                         f"{p['code_version']} | {p['profile']} | {p['created']} |")
     return "\n".join(lines) + "\n"
+
+
+def html_page(rows: list[dict], primary: str, suite_version: str) -> str:
+    """The page as one self-contained HTML document (inline style and script, nothing fetched)."""
+    header, body = table(rows, primary)
+    e = html.escape
+    head = "".join(f'<th data-key="{e(k)}">{e(k)}</th>' for k in header)
+    trs = []
+    for r, texts, values in body:
+        prov = provenance(r)
+        title = e("\n".join(f"{k}: {v}" for k, v in prov.items()), quote=True)
+        cells = []
+        for i, (text, value) in enumerate(zip(texts, values)):
+            shown = (e(r["name"]) + " <em>(baseline)</em>") if i == 2 and r["baseline"] else e(text)
+            hover = f' title="{title}"' if i == 2 else ""
+            cells.append(f'<td data-value="{e(str(value), quote=True)}"{hover}>{shown}</td>')
+        trs.append(f'<tr data-id="{r["id"]}" data-provenance="{e(json.dumps(prov), quote=True)}">'
+                   + "".join(cells) + "</tr>")
+    return ("<!doctype html><html><head><meta charset='utf-8'>"
+            f"<title>crl-bench leaderboard, suite {e(suite_version)}</title><style>{_STYLE}</style></head><body>"
+            f"<h1>crl-bench leaderboard: suite <span id='suite-version'>{e(suite_version)}</span></h1>"
+            f"<p id='suite'>Suite <b>{e(suite_version)}</b>; ranked by <b>{e(primary)}</b> (higher is better); "
+            f"{len(body)} rows. Click a header to sort; hover a name for its provenance, click a row to show it "
+            "below.</p>"
+            f"<table id='board'><thead><tr>{head}</tr></thead><tbody>{''.join(trs)}</tbody></table>"
+            "<h2>Provenance</h2><pre id='provenance'>(click a row)</pre>"
+            f"<script>{_SCRIPT}</script></body></html>\n")
 
 
 def write_page(rows: list[dict], primary: str, suite_version: str, path: str | Path) -> Path:
     """Write the HTML page (atomically); returns its path."""
-    keys = metric_keys(rows)
-    head = "".join(f'<th data-key="{html.escape(k)}">{html.escape(k)}</th>' for k in ["rank", "name", *keys])
-    body = []
-    for n, r in enumerate(ranked(rows, primary), 1):
-        prov = {k: r.get(k) for k in ("id", "sha256", "architecture", "input_size", "code_version", "profile",
-                                  "suite_version", "created")}
-        title = html.escape(json.dumps(prov, indent=1), quote=True)
-        cells = [f'<td data-value="{n}">{n}</td>',
-                 f'<td data-value="{html.escape(r["name"])}" title="{title}">{html.escape(r["name"])}'
-                 f'{" <em>baseline</em>" if r["baseline"] else ""}</td>']
-        for k in keys:
-            v = r["metrics"].get(k)
-            cells.append(f'<td data-value="{v if v is not None else ""}">{"-" if v is None else f"{v:.3f}"}</td>')
-        body.append(f'<tr data-id="{r["id"]}">' + "".join(cells) + "</tr>")
-    page = (f"<!doctype html><html><head><meta charset='utf-8'><title>crl-bench leaderboard</title>"
-            "<style>body{font-family:sans-serif}table{border-collapse:collapse}td,th{border:1px solid #ccc;"
-            "padding:3px 8px}th{cursor:pointer;background:#eee}td{text-align:right}td:nth-child(2){text-align:left}"
-            "</style></head><body>"
-            f"<h1>crl-bench leaderboard</h1><p id='suite'>Suite <b>{html.escape(suite_version)}</b>; ranked by "
-            f"{html.escape(primary)}; click a header to sort, hover a name for its provenance.</p>"
-            f"<table id='board'><thead><tr>{head}</tr></thead><tbody>{''.join(body)}</tbody></table>"
-            f"<script>{_SCRIPT}</script></body></html>\n")
     from crl_bench.checkpoint import atomic_write_bytes
 
     path = Path(path)
-    atomic_write_bytes(path, page.encode())
+    atomic_write_bytes(path, html_page(rows, primary, suite_version).encode())
     return path

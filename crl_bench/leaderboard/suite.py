@@ -39,9 +39,10 @@ class Suite:
 
 SUITES = {
     "small": Suite("small", "small-v1", "small", ("objectnav", "imagenav"), (0, 1, 2), True, "probe_objects", 64),
-    "smoke": Suite("smoke", "smoke-v1", "smoke", ("pointnav",), (0,), False, "pointnav_softspl", 64),
+    "smoke": Suite("smoke", "smoke-v2", "smoke", ("pointnav",), (0, 1), False, "pointnav_softspl", 64),
 }
-"""The suites by name (``small``: the CPU-scale board; ``smoke``: seconds, for tests)."""
+"""The suites by name (``small``: the CPU-scale board; ``smoke``: two PointNav cells, seconds each,
+for tests: two, so that a resumed evaluation has a finished cell to keep and one to run)."""
 
 
 def get_suite(name: str) -> Suite:
@@ -51,24 +52,43 @@ def get_suite(name: str) -> Suite:
     return SUITES[name]
 
 
+CELL_FILE = "cell.json"
+"""What a finished cell (downstream or probe) holds; its presence is what ``evaluate`` skips on."""
+
+
+def cell_dirs(sha256: str, suite: Suite, work: str | Path) -> list[Path]:
+    """The cell directories of the evaluation of the weights ``sha256`` on ``suite`` under ``work``,
+    in the order ``evaluate`` runs them: ``<work>/<sha256>/<version>/<task>/seed<k>``, then ``probe``."""
+    root = Path(work) / sha256 / suite.version
+    dirs = [root / task / f"seed{s}" for task in suite.tasks for s in suite.seeds]
+    return dirs + ([root / "probe"] if suite.probes else [])
+
+
 def evaluate(submission, suite: Suite, work: str | Path, progress: bool = True) -> dict[str, float]:
     """Every metric of ``submission`` (a validated :class:`~crl_bench.leaderboard.validate.Submission`)
-    on ``suite``: ``<task>_<metric>`` means over the seeds, ``probe_<task>`` probe primaries."""
+    on ``suite``: ``<task>_<metric>`` means over the seeds, ``probe_<task>`` probe primaries.
+
+    Finished cells (see :func:`cell_dirs`) are read back, not run again; an unfinished downstream
+    cell resumes from its training checkpoint. Says how many were finished before it starts."""
     from crl_bench.harness.downstream import run_cell
     from crl_bench.harness.evaluate import metric_keys
     from crl_bench.profiles import get_downstream_profile
 
     work = Path(work)
     cell_root = work / submission.sha256 / suite.version
+    dirs = cell_dirs(submission.sha256, suite, work)
+    finished = sum((d / CELL_FILE).is_file() for d in dirs)
+    if finished:
+        print(f"resuming the evaluation in {cell_root}: {finished} of {len(dirs)} cells finished", flush=True)
+    todo = iter(dirs)  # in cell_dirs' order
     metrics: dict[str, float] = {}
     for task in suite.tasks:
         cfg = get_downstream_profile(suite.profile, task, method="submission", image_size=suite.input_size)
-        cells = [run_cell(cfg.replace(seed=s), submission.path, cell_root / task / f"seed{s}", progress=progress)
-                 for s in suite.seeds]
+        cells = [run_cell(cfg.replace(seed=s), submission.path, next(todo), progress=progress) for s in suite.seeds]
         for m in metric_keys(task):
             metrics[f"{task}_{m}"] = mean_se([c[m] for c in cells])["mean"]
     if suite.probes:
-        metrics.update(_probe(submission, suite, work, cell_root / "probe"))
+        metrics.update(_probe(submission, suite, work, next(todo)))
     return metrics
 
 

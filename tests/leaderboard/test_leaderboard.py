@@ -16,6 +16,7 @@ from crl_bench.cli import main
 from crl_bench.leaderboard import store
 from crl_bench.leaderboard import validate as V
 from crl_bench.leaderboard.page import markdown, write_page
+from crl_bench.leaderboard.suite import get_suite
 from crl_bench.models.encoders import make_encoder
 
 
@@ -127,7 +128,7 @@ def test_smoke_submission_from_check_to_a_ranked_row_reproduced(tmp_path, capsys
     parser = _Cells()
     parser.feed((tmp_path / "page" / "index.html").read_text())
     assert sorted(parser.rows) == sorted(str(r["id"]) for r in rows) and "pointnav_softspl" in parser.headers
-    assert "smoke-v1" in (tmp_path / "page" / "leaderboard.md").read_text()
+    assert get_suite("smoke").version in (tmp_path / "page" / "leaderboard.md").read_text()
     assert main(["leaderboard", "remove", str(rows[1]["id"]), *args]) == 0
     assert [r["name"] for r in store.rows(db)] == ["random-init"]
     capsys.readouterr()
