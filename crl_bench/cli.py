@@ -52,10 +52,10 @@ def scene(split: str = "val", index: int = 3, out: Path = Path("runs/scene"), ta
     """Write a top-down map (rooms, objects, an episode's shortest path) and a first-person frame.
 
     Args:
-        split: scene split (pretrain, train, val, test).
+        split: scene split (pretrain, train, val, test), or an episode set of the task (its houses).
         index: house index within the split.
         out: output directory (``topdown.png``, ``first_person.png``).
-        task: task whose fixed episodes are shown (pointnav, objectnav, imagenav).
+        task: task whose fixed episodes are shown (pointnav, objectnav, imagenav, instructionnav).
         episode: which of that house's episodes to draw (an index), or ``FILE:EPISODE_ID``: a logged
             episode of an ``episodes.jsonl`` (``crl-bench evaluate --out``, a run's cells) drawn with
             the agent's trajectory (its task, split and house come from the record).
@@ -79,12 +79,13 @@ def scene(split: str = "val", index: int = 3, out: Path = Path("runs/scene"), ta
         index = int(logged["episode_id"].split("-")[2])
     elif not episode.isdigit():
         raise ValueError(f"--episode takes an index or FILE:EPISODE_ID, got {episode!r}")
-    check_split(split, index)
     cls = task_class(task)
-    house = generate_house(split, index, cls.HOUSE_CONFIG)
+    scene_split = cls.scene_split_of(split)  # an episode set's houses (instructionnav's val_unseen: val)
+    check_split(scene_split, index)
+    house = generate_house(scene_split, index, cls.HOUSE_CONFIG)
     out.mkdir(parents=True, exist_ok=True)
     ep, ep_index = None, None
-    if split != "pretrain":
+    if split in cls.EPISODE_SETS:
         eps = load_episodes(cls.TASK_NAME, split)
         mine = [i for i, e in enumerate(eps) if e.house_index == index]
         if logged is not None:
@@ -104,7 +105,7 @@ def scene(split: str = "val", index: int = 3, out: Path = Path("runs/scene"), ta
         env = gym.make(task_id(task), split=split)
         obs, _ = env.reset(options={"episode_index": ep_index})
     else:
-        env = gym.make("CRL-Explore-v0", split=split, house_indices=[index])
+        env = gym.make("CRL-Explore-v0", split=scene_split, house_indices=[index])
         obs, _ = env.reset(seed=0)
     Image.fromarray(obs["rgb"][0].cpu().numpy()).save(out / "first_person.png")
     if "imagegoal" in obs:
@@ -114,25 +115,29 @@ def scene(split: str = "val", index: int = 3, out: Path = Path("runs/scene"), ta
     return 0
 
 
-def episodes(task: str = "all",
-             split: Literal["train", "val", "test", "all"] = "all") -> int:
-    """Regenerate the committed fixed episode sets under ``tasks/``.
+def episodes(task: str = "all", split: str = "all") -> int:
+    """Regenerate the committed fixed episode sets under ``tasks/`` (and the files derived from
+    them: InstructionNav's vocabulary, from its train set).
 
     Args:
         task: which task's sets to regenerate (a registered task's short name, or all).
-        split: which split's sets to regenerate.
+        split: which set to regenerate (train, val, test; instructionnav: train, val_seen,
+            val_unseen), or all of each task's.
     """
-    from crl_bench.envs.episodes import EPISODE_SET_SIZES, write_episode_set
+    from crl_bench.envs.episodes import write_episode_set
     from crl_bench.registry import task_class, task_names
 
-    for t in task_names() if task == "all" else (task,):
-        for s in EPISODE_SET_SIZES if split == "all" else (split,):
-            path = write_episode_set(task_class(t), s)
+    todo = [(t, s) for t in (task_names() if task == "all" else (task_class(task).TASK_NAME,))
+            for s in task_class(t).EPISODE_SETS if split in ("all", s)]
+    if not todo:
+        raise ValueError(f"no task has an episode set {split!r}")
+    for t, s in todo:
+        for path in write_episode_set(task_class(t), s):
             print(f"wrote {path}")
     return 0
 
 
-def evaluate(task: str = "objectnav", agent: Literal["oracle", "random"] = "oracle", split: str = "val",
+def evaluate(task: str = "objectnav", agent: Literal["oracle", "random"] = "oracle", split: str | None = None,
              episodes: int | None = None, seed: int = 0, out: Path | None = None,
              profile: Literal["smoke", "small", "paper"] | None = None, video: Path | None = None,
              videos: int = 3) -> int:
@@ -141,7 +146,8 @@ def evaluate(task: str = "objectnav", agent: Literal["oracle", "random"] = "orac
     Args:
         task: pointnav, objectnav, imagenav (or explore with the random agent: coverage only).
         agent: oracle (geodesic shortest-path follower) or random (uniform actions).
-        split: episode split (train, val, test).
+        split: episode set (train, val, test; instructionnav: train, val_seen, val_unseen); default:
+            the task's validation set (``VAL_SPLIT``: val; instructionnav: val_unseen).
         episodes: evaluate only the first N episodes.
         seed: seed of the run (the random agent's actions).
         out: directory for ``episodes.jsonl`` and ``summary.json``.
@@ -164,6 +170,7 @@ def evaluate(task: str = "objectnav", agent: Literal["oracle", "random"] = "orac
         cfg = get_downstream_profile(profile, task)
         split, indices = cfg.eval_split, eval_episode_indices(cfg)
         env_kwargs = {"image_size": cfg.image_size, "max_episode_steps": cfg.max_episode_steps}
+    split = task_info(task).cls.VAL_SPLIT if split is None else split
     env = make_eval_env(task, split, **env_kwargs)
     ag = OracleAgent(env) if agent == "oracle" else RandomAgent(seed=seed)
     if indices is None:

@@ -26,10 +26,10 @@ class HouseCameraMixin:
     """Scene building and camera rendering of :class:`crl_bench.envs.nav_base.NavEnv`."""
 
     def _build_houses(self, houses: list[int]) -> None:
-        """Build the houses (indices within the split) of the envs and the camera mount."""
+        """Build the houses (indices within the scene split) of the envs and the camera mount."""
         self._render_cache = None  # a new scene: the last frame no longer applies
         self.loaded_houses = list(houses)
-        self.houses = [generate_house(self.split, h, self.HOUSE_CONFIG) for h in houses]
+        self.houses = [generate_house(self.scene_split, h, self.HOUSE_CONFIG) for h in houses]
         for i, house in enumerate(self.houses):
             build_house_actor(self.scene, house, i if self.num_envs > 1 else None, name=f"house-{i}",
                               atlas=draws_atlas(self.shader))

@@ -4,7 +4,9 @@ An episode fixes a house, a start pose and a goal, and carries the start geodesi
 reference shortest path (so instruction following can be built on the same episodes). Episode
 sets are generated deterministically from ``(task, split)`` and committed as JSON under
 ``tasks/<task>/<split>.json``; ``crl-bench episodes`` regenerates them and a test proves that
-regeneration reproduces the committed files.
+regeneration reproduces the committed files. A task names its sets in ``EPISODE_SETS``
+(:class:`EpisodeSet`): by default one per downstream scene split (``train``, ``val``, ``test``);
+InstructionNav has ``train``, ``val_seen`` (other episodes in the train houses) and ``val_unseen``.
 """
 
 from __future__ import annotations
@@ -20,8 +22,23 @@ from crl_bench.scenes.house import SPLIT_SIZES, SPLITS, check_split, generate_ho
 TASKS_DIR = Path(__file__).resolve().parents[2] / "tasks"
 """Where the committed episode sets live."""
 
-EPISODE_SET_SIZES = {"train": (100, 10), "val": (25, 4), "test": (50, 4)}
-"""(number of houses, episodes per house) of the fixed episode set of each downstream split."""
+
+
+@dataclass(frozen=True)
+class EpisodeSet:
+    """A fixed episode set: the scene split its houses come from (the first ``n_houses`` of it) and
+    the episodes drawn per house."""
+
+    scene_split: str
+    n_houses: int
+    per_house: int
+
+
+EPISODE_SETS = {"train": EpisodeSet("train", 100, 10), "val": EpisodeSet("val", 25, 4),
+                "test": EpisodeSet("test", 50, 4)}
+"""The fixed episode sets of a task unless it declares its own (``NavEnv.EPISODE_SETS``)."""
+EPISODE_SET_SIZES = {name: (s.n_houses, s.per_house) for name, s in EPISODE_SETS.items()}
+"""(number of houses, episodes per house) of each default set (derived from :data:`EPISODE_SETS`)."""
 
 EPISODE_FORMAT_VERSION = 1
 
@@ -53,7 +70,6 @@ def episode_file(task: str, split: str) -> Path:
 
 def load_episodes(task: str, split: str) -> list[Episode]:
     """Load the committed episode set; a clear error if it is missing or malformed."""
-    check_split(split)
     path = episode_file(task, split)
     if not path.exists():
         raise FileNotFoundError(
@@ -91,22 +107,27 @@ def simplify_path(points: np.ndarray, tol: float = 1e-6) -> np.ndarray:
 
 
 def generate_episodes(task_cls, split: str, n_houses: int, per_house: int) -> list[Episode]:
-    """Generate the episode set of a task class on a split (deterministic).
+    """Generate the episode set ``split`` of a task class (deterministic), in the houses of its
+    scene split (``task_cls.scene_split_of``).
 
     For each house: draw a start cell uniformly among navigable cells and a heading, ask the task
-    for a goal (``task_cls.sample_goal``), and keep the episode only if the goal is reachable and
-    the start geodesic distance lies in ``task_cls.EPISODE_DISTANCE_RANGE``. A task without a
-    goal (``explore``) keeps every start (start distance 0, no reference path).
+    for a goal (``task_cls.sample_goal``), and keep the episode only if the goal is reachable, the
+    start geodesic distance lies in ``task_cls.EPISODE_DISTANCE_RANGE`` and the task accepts it
+    (``task_cls.finish_episode``, which may also complete it: InstructionNav's instruction). A task
+    without a goal (``explore``) keeps every start (start distance 0, no reference path).
     """
-    check_split(split)
-    n_houses = min(n_houses, SPLIT_SIZES[split])
+    scene = task_cls.scene_split_of(split)
+    check_split(scene)
+    n_houses = min(n_houses, SPLIT_SIZES[scene])
     episodes = []
     lo, hi = task_cls.EPISODE_DISTANCE_RANGE
+    # a set named after its scene split keeps the seed of the first tasks' committed sets
+    set_seed = [] if split == scene else [ord(c) for c in split]
     for h in range(n_houses):
-        house = generate_house(split, h, task_cls.HOUSE_CONFIG)
+        house = generate_house(scene, h, task_cls.HOUSE_CONFIG)
         grid = house.grid(task_cls.AGENT_RADIUS)
-        rng = np.random.default_rng([SPLITS.index(split), h, 7919, len(task_cls.TASK_NAME)]
-                                    + [ord(c) for c in task_cls.TASK_NAME])
+        rng = np.random.default_rng([SPLITS.index(scene), h, 7919, len(task_cls.TASK_NAME)]
+                                    + [ord(c) for c in task_cls.TASK_NAME] + set_seed)
         nav_cells = np.argwhere(grid.nav)
         made, attempts = 0, 0
         while made < per_house and attempts < 200 * per_house:
@@ -137,12 +158,15 @@ def generate_episodes(task_cls, split: str, n_houses: int, per_house: int) -> li
             heading = float(rng.uniform(-np.pi, np.pi))
             path = grid.to_world(simplify_path(grid.shortest_path(start, sources)))
             xy = grid.to_world(start)
-            episodes.append(Episode(
+            episode = task_cls.finish_episode(house, grid, Episode(
                 episode_id=f"{task_cls.TASK_NAME}-{split}-{h:04d}-{made:02d}",
                 task=task_cls.TASK_NAME, split=split, house_index=h,
                 start_position=(_round(xy[0]), _round(xy[1])), start_heading=_round(heading, 4),
                 goal=goal, start_geodesic_distance=_round(dist[start[0], start[1]], 4),
-                reference_path=[(_round(p[0]), _round(p[1])) for p in path]))
+                reference_path=[(_round(p[0]), _round(p[1])) for p in path]), rng)
+            if episode is None:
+                continue
+            episodes.append(episode)
             made += 1
     return episodes
 
@@ -153,13 +177,23 @@ def episodes_to_json(episodes: list[Episode]) -> str:
                        "episodes": [asdict(e) for e in episodes]}, indent=0, sort_keys=True) + "\n"
 
 
-def write_episode_set(task_cls, split: str) -> Path:
-    """Regenerate and write the committed episode set of a task on a split."""
-    n_houses, per_house = EPISODE_SET_SIZES[split]
-    episodes = generate_episodes(task_cls, split, n_houses, per_house)
+def write_episode_set(task_cls, split: str) -> list[Path]:
+    """Regenerate and write the committed episode set ``split`` of a task (one of its
+    ``EPISODE_SETS``), then the files the task derives from it (``task_cls.write_derived_files``:
+    InstructionNav's vocabulary, from ``train``). Returns the paths written, the episode file first."""
+    if split not in task_cls.EPISODE_SETS:
+        raise ValueError(f"task {task_cls.TASK_NAME} has no episode set {split!r}; "
+                         f"its sets: {', '.join(task_cls.EPISODE_SETS)}")
+    spec = task_cls.EPISODE_SETS[split]
+    episodes = generate_episodes(task_cls, split, spec.n_houses, spec.per_house)
     path = episode_file(task_cls.TASK_NAME, split)
+    write_text_atomic(path, episodes_to_json(episodes))
+    return [path, *task_cls.write_derived_files(split, episodes)]
+
+
+def write_text_atomic(path: Path, text: str) -> None:
+    """Write a text file so that it appears complete or not at all."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(episodes_to_json(episodes))
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(text)
     tmp.replace(path)
-    return path

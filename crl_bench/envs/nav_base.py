@@ -25,7 +25,7 @@ from crl_bench.doctor import check_rendering
 from crl_bench.embodiment import ACTION_NAMES, DEFAULT_AGENT, AgentConfig, AgentState, GridBatch, step_agents
 from crl_bench.envs.camera import HouseCameraMixin
 from crl_bench.envs.checks import check_actions, check_env_args, unreachable
-from crl_bench.envs.episodes import Episode
+from crl_bench.envs.episodes import EPISODE_SETS, Episode, EpisodeSet
 from crl_bench.envs.goals import GoalFieldsMixin
 from crl_bench.envs.oracle import ShortestPathFollower
 from crl_bench.envs.schedule import EpisodeSchedule
@@ -39,7 +39,8 @@ class NavEnv(StateMixin, GoalFieldsMixin, HouseCameraMixin, BaseEnv):
     """Base class of the crl-bench navigation tasks; subclasses define the goal and metrics.
 
     Args:
-        split: scene split (``pretrain``, ``train``, ``val``, ``test``).
+        split: the fixed episode set played (one of the task's ``EPISODE_SETS``: ``train``, ``val``,
+            ``test`` by default), or with ``episodes="random"`` a scene split (``pretrain`` too).
         image_size: square RGB observation size in pixels.
         episodes: ``"fixed"`` uses the committed episode set of the task and split; ``"random"``
             samples start poses (and goals) in random houses of the split on every reset.
@@ -76,7 +77,17 @@ class NavEnv(StateMixin, GoalFieldsMixin, HouseCameraMixin, BaseEnv):
     """Column order of the task in results tables (lower first)."""
     DEFAULT_SPLIT = "train"
     DEFAULT_EPISODES = "fixed"
+    EPISODE_SETS: dict[str, EpisodeSet] = EPISODE_SETS
+    """The task's fixed episode sets (``tasks/<task>/<name>.json``) and the scene split of each."""
+    VAL_SPLIT = "val"
+    """The episode set in validation houses (unseen in training): the default of ``crl-bench
+    evaluate`` and what the tests run."""
+    REFERENCE_PATH = "grid"
+    """What an episode's ``reference_path`` holds: ``"grid"``, the turning points of the shortest
+    path on the occupancy grid; ``"oracle"``, the oracle's positions (InstructionNav)."""
     SUCCESS_DISTANCE = 0.2
+    ORACLE_GOAL_RADIUS: float | None = None
+    """Where the oracle calls STOP (None: within ``SUCCESS_DISTANCE``)."""
     AGENT_RADIUS = 0.18
     HOUSE_CONFIG = HouseConfig()
     EPISODE_DISTANCE_RANGE = (1.0, 15.0)
@@ -93,6 +104,8 @@ class NavEnv(StateMixin, GoalFieldsMixin, HouseCameraMixin, BaseEnv):
                  robot_uids="none", **kwargs):
         check_env_args(image_size, robot_uids, self.SUPPORTED_OBS_MODES, kwargs)  # named errors, before any work
         self.split = self.DEFAULT_SPLIT if split is None else split
+        self.scene_split = self.scene_split_of(self.split)
+        """The scene split the houses come from (the episode set's; else ``split`` itself)."""
         self.goal_fields = GoalFields(self.goal_cells, self.AGENT_RADIUS)
         self.schedule = EpisodeSchedule(
             type(self), self.split, self.DEFAULT_EPISODES if episodes is None else episodes, house_indices,
@@ -124,6 +137,11 @@ class NavEnv(StateMixin, GoalFieldsMixin, HouseCameraMixin, BaseEnv):
         self.action_space = (self.single_action_space if self.num_envs == 1
                              else gym.spaces.MultiDiscrete([len(ACTION_NAMES)] * self.num_envs))
         self._orig_single_action_space = self.single_action_space
+
+    @classmethod
+    def scene_split_of(cls, split: str) -> str:
+        """The scene split of an episode set (a scene split is its own)."""
+        return cls.EPISODE_SETS[split].scene_split if split in cls.EPISODE_SETS else split
 
     @classmethod
     def goal_space(cls, image_size: int) -> dict[str, gym.Space]:
@@ -305,3 +323,14 @@ class NavEnv(StateMixin, GoalFieldsMixin, HouseCameraMixin, BaseEnv):
     def goal_cells(cls, house, grid, goal: dict) -> np.ndarray:
         """Task hook: the grid cells (K, 2) the geodesic distance to the goal is measured to."""
         raise NotImplementedError
+
+    @classmethod
+    def finish_episode(cls, house, grid, episode: Episode, rng) -> Episode | None:
+        """Task hook: accept (and complete) a drawn episode, or None to draw another (fixed sets
+        and random episodes alike)."""
+        return episode
+
+    @classmethod
+    def write_derived_files(cls, split: str, episodes: list[Episode]) -> list:
+        """Task hook: write the files derived from a freshly written episode set; their paths."""
+        return []

@@ -43,20 +43,26 @@ def _view_points(house, grid, category: str) -> np.ndarray:
     centres = grid.to_world(cells)
     keep = np.zeros(len(cells), dtype=bool)
     for obj in house.objects:
-        if obj.category != category:
-            continue
-        (ox, oy), (ex, ey) = obj.position, obj.half_extent
-        nearest = np.stack([np.clip(centres[:, 0], ox - ex, ox + ex), np.clip(centres[:, 1], oy - ey, oy + ey)], 1)
-        close = np.linalg.norm(centres - nearest, axis=1) <= VIEW_POINT_RADIUS
-        idx = np.nonzero(close & ~keep)[0]
-        if len(idx) == 0:
-            continue
-        ts = np.linspace(0.0, 1.0, 16)[None, :, None]
-        pts = centres[idx, None, :] + ts * (nearest[idx, None, :] - centres[idx, None, :])
-        c = grid.to_cell(pts)
-        visible = house.wall_free[c[..., 0], c[..., 1]].all(axis=1)
-        keep[idx[visible]] = True
+        if obj.category == category:
+            keep |= view_mask(house, grid, obj, centres, skip=keep)
     return cells[keep]
+
+
+def view_mask(house, grid, obj, centres: np.ndarray, skip: np.ndarray | None = None) -> np.ndarray:
+    """Bool (K,): which points ``centres`` (K, 2) are within :data:`VIEW_POINT_RADIUS` of the
+    instance ``obj``'s footprint with no wall between (``skip``: points not to test, left False)."""
+    (ox, oy), (ex, ey) = obj.position, obj.half_extent
+    nearest = np.stack([np.clip(centres[:, 0], ox - ex, ox + ex), np.clip(centres[:, 1], oy - ey, oy + ey)], 1)
+    close = np.linalg.norm(centres - nearest, axis=1) <= VIEW_POINT_RADIUS
+    idx = np.nonzero(close if skip is None else close & ~skip)[0]
+    out = np.zeros(len(centres), dtype=bool)
+    if len(idx) == 0:
+        return out
+    ts = np.linspace(0.0, 1.0, 16)[None, :, None]
+    pts = centres[idx, None, :] + ts * (nearest[idx, None, :] - centres[idx, None, :])
+    c = grid.to_cell(pts)
+    out[idx[house.wall_free[c[..., 0], c[..., 1]].all(axis=1)]] = True
+    return out
 
 
 @register_env("CRL-ObjectNav-v0", max_episode_steps=500)

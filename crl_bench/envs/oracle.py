@@ -5,7 +5,10 @@ It considers the 360/turn_angle headings reachable by turning and the collision-
 along them, picks the heading whose step lowers the geodesic distance most, and turns towards it
 or moves. Where no single step makes progress (at corners and door jambs) it searches sequences of
 up to ``max_lookahead`` steps and heads along the best one's first. It levels the camera first and
-calls STOP once within the task's success distance.
+calls STOP once within the task's ``ORACLE_GOAL_RADIUS`` (default: its success distance).
+
+:func:`oracle_path` runs the same follower without a scene or renderer, from an episode's start:
+the reference path of InstructionNav (VLN-CE's ground-truth paths are its expert's positions).
 """
 
 from __future__ import annotations
@@ -13,7 +16,26 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from crl_bench.embodiment import LOOK_DOWN, LOOK_UP, MOVE_FORWARD, STOP, TURN_LEFT, TURN_RIGHT
+from crl_bench.embodiment import (
+    DEFAULT_AGENT,
+    LOOK_DOWN,
+    LOOK_UP,
+    MOVE_FORWARD,
+    STOP,
+    TURN_LEFT,
+    TURN_RIGHT,
+    AgentConfig,
+    AgentState,
+    GridBatch,
+    step_agents,
+)
+from crl_bench.envs.goals import GoalFieldsMixin
+from crl_bench.scenes.goal_fields import GoalFieldBatch, GoalFields
+
+
+def goal_radius(env) -> float:
+    """Where the oracle of ``env`` (or of its class) calls STOP."""
+    return env.SUCCESS_DISTANCE if env.ORACLE_GOAL_RADIUS is None else env.ORACLE_GOAL_RADIUS
 
 
 class ShortestPathFollower:
@@ -64,9 +86,52 @@ class ShortestPathFollower:
         best_val = best[torch.arange(n, device=dev), j]
         action = torch.where(best_turn > 0, TURN_LEFT, TURN_RIGHT)
         action = torch.where(best_turn == 0, torch.full_like(action, MOVE_FORWARD), action)
-        near = d < env.SUCCESS_DISTANCE
+        radius = goal_radius(env)
+        near = d < radius
         stuck = ~(best_val < d - 1e-4)
-        action = torch.where(near & (stuck | (d < env.SUCCESS_DISTANCE - 0.05)), torch.full_like(action, STOP), action)
+        action = torch.where(near & (stuck | (d < radius - 0.05)), torch.full_like(action, STOP), action)
         # level the camera before anything else
         action = torch.where(env.agent_pitch > 1e-3, torch.full_like(action, LOOK_DOWN), action)
         return torch.where(env.agent_pitch < -1e-3, torch.full_like(action, LOOK_UP), action)
+
+
+
+class _Walker(GoalFieldsMixin):
+    """One agent in one house without a scene or renderer: what :class:`ShortestPathFollower` reads
+    of an env, built from the same parts (grid batch, goal field batch, agent state) on the CPU."""
+
+    HAS_GOAL = True
+
+    def __init__(self, task_cls, house, grid, goal: dict, position, heading: float, agent_cfg: AgentConfig):
+        self.TASK_NAME, self.SUCCESS_DISTANCE = task_cls.TASK_NAME, task_cls.SUCCESS_DISTANCE
+        self.ORACLE_GOAL_RADIUS = task_cls.ORACLE_GOAL_RADIUS
+        self.device, self.num_envs, self.agent_cfg = torch.device("cpu"), 1, agent_cfg
+        self.grid_batch = GridBatch([grid], house.config.grid_resolution, self.device)
+        self.goal_field_batch = GoalFieldBatch(GoalFields(task_cls.goal_cells, task_cls.AGENT_RADIUS), self.grid_batch)
+        self.goal_field_batch.set(0, house, grid, goal)
+        self.agent_state = AgentState.zeros(1, self.device)
+        self.agent_state.position[0] = torch.tensor(position, dtype=torch.float32)
+        self.agent_state.heading[0] = float(heading)
+
+    agent_pos = property(lambda self: self.agent_state.position)
+    agent_heading = property(lambda self: self.agent_state.heading)
+    agent_pitch = property(lambda self: self.agent_state.pitch)
+
+
+def oracle_path(task_cls, house, grid, goal: dict, start_position, start_heading: float, max_steps: int,
+                agent_cfg: AgentConfig = DEFAULT_AGENT) -> tuple[np.ndarray, list[int]] | None:
+    """The oracle's walk in an episode of ``task_cls`` as the env would play it: its positions (K, 2)
+    (the start, then each position that differs from the last, as VLN-CE records paths) and its
+    actions up to and including STOP; None if it does not call STOP within ``max_steps``."""
+    walker = _Walker(task_cls, house, grid, goal, start_position, start_heading, agent_cfg)
+    follower = ShortestPathFollower(walker)
+    positions, actions = [walker.agent_pos[0].clone()], []
+    for _ in range(max_steps):
+        action = follower.get_next_action()
+        actions.append(int(action[0]))
+        step_agents(walker.agent_state, action, agent_cfg, walker.grid_batch, stop_freezes=True)
+        if actions[-1] == STOP:
+            return torch.stack(positions).double().numpy(), actions
+        if not torch.equal(walker.agent_pos[0], positions[-1]):
+            positions.append(walker.agent_pos[0].clone())
+    return None

@@ -36,7 +36,7 @@ def _goal_map(env, i: int) -> np.ndarray:
 
 def _caption(env, info: dict, i: int) -> str:
     parts = [f"{env.TASK_NAME}", f"step {int(env.elapsed_steps[i]) if hasattr(env, 'elapsed_steps') else 0}"]
-    for k in ("distance_to_goal", "success", "spl", "softspl", "tiles_visited"):
+    for k in ("distance_to_goal", "success", "spl", "softspl", "ndtw", "tiles_visited"):
         if k in info:
             parts.append(f"{k} {float(info[k][i]):.2f}" if k != "tiles_visited" else f"tiles {int(info[k][i])}")
     return "  ".join(parts)

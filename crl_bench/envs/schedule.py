@@ -37,12 +37,15 @@ class EpisodeSchedule:
     def __init__(self, task, split: str, mode: str, house_indices: list[int] | None,
                  distance_range: tuple[float, float], episodes_per_house: int, min_steps_per_house: int,
                  fields: GoalFields):
-        if split not in SPLITS:
-            raise ValueError(f"unknown split {split!r}; valid splits: {', '.join(SPLITS)}")
+        sets = task.EPISODE_SETS
+        valid = SPLITS + tuple(name for name in sets if name not in SPLITS)
+        if split not in valid:
+            raise ValueError(f"unknown split {split!r}; valid splits: {', '.join(valid)}")
         if mode not in MODES:
             raise ValueError(f"unknown episodes mode {mode!r}; valid: 'fixed', 'random'")
-        if mode == "fixed" and split == "pretrain":
-            raise ValueError("the pretrain split has no fixed episode set; use episodes='random'")
+        if mode == "fixed" and split not in sets:
+            raise ValueError(f"the {split} split has no fixed episode set of {task.TASK_NAME} (its sets: "
+                             f"{', '.join(sets)}); use episodes='random'")
         if len(distance_range) != 2 or not 0 <= distance_range[0] < distance_range[1]:
             raise ValueError(f"distance_range must be (lo, hi) with 0 <= lo < hi, got {distance_range!r}")
         if not isinstance(episodes_per_house, int) or episodes_per_house < 1:
@@ -50,6 +53,8 @@ class EpisodeSchedule:
         if not isinstance(min_steps_per_house, int) or min_steps_per_house < 0:
             raise ValueError(f"min_steps_per_house must be an int >= 0, got {min_steps_per_house!r}")
         self.task, self.split, self.mode, self.fields = task, split, mode, fields
+        self.scene_split = task.scene_split_of(split)
+        """The scene split of the houses (:meth:`NavEnv.scene_split_of`)."""
         self.distance_range = tuple(distance_range)
         self.episodes_per_house = episodes_per_house
         self.min_steps_per_house = min_steps_per_house
@@ -61,12 +66,13 @@ class EpisodeSchedule:
                 self.fixed = [e for e in self.fixed if e.house_index in set(house_indices)]
             if not self.fixed:
                 raise ValueError(f"no episodes of {task.TASK_NAME}/{split} in houses {house_indices}")
+        n_houses = SPLIT_SIZES[self.scene_split]
         self.house_pool = (sorted({e.house_index for e in self.fixed}) if self.fixed is not None
-                           else list(house_indices if house_indices is not None else range(SPLIT_SIZES[split])))
-        """House indices (within the split) the schedule draws from."""
+                           else list(house_indices if house_indices is not None else range(n_houses)))
+        """House indices (within the scene split) the schedule draws from."""
         for h in self.house_pool:
-            if not 0 <= h < SPLIT_SIZES[split]:
-                raise ValueError(f"house index {h} out of range for split {split!r} (0..{SPLIT_SIZES[split] - 1})")
+            if not 0 <= h < n_houses:
+                raise ValueError(f"house index {h} out of range for split {split!r} (0..{n_houses - 1})")
         self.resets_in_house = 0
         self.steps_in_house = 0
         self.rng = np.random.default_rng(0)
@@ -125,7 +131,7 @@ class EpisodeSchedule:
     def random_episode(self, house_index: int) -> Episode:
         """A start pose (and goal) drawn at random in a house: the ``random`` mode."""
         task = self.task
-        house = generate_house(self.split, house_index, task.HOUSE_CONFIG)
+        house = generate_house(self.scene_split, house_index, task.HOUSE_CONFIG)
         grid = house.grid(task.AGENT_RADIUS)
         for _ in range(100):
             goal = task.sample_goal(house, grid, self.rng) if task.HAS_GOAL else {}
@@ -137,9 +143,12 @@ class EpisodeSchedule:
                 continue
             k = int(self.rng.integers(len(cand)))
             xy = grid.to_world(cand[k])
-            return Episode(f"{task.TASK_NAME}-{self.split}-{house_index:04d}-random", task.TASK_NAME, self.split,
-                           house_index, (float(xy[0]), float(xy[1])), float(self.rng.uniform(-np.pi, np.pi)),
-                           goal, float(dists[k]), [])
+            episode = task.finish_episode(house, grid, Episode(
+                f"{task.TASK_NAME}-{self.split}-{house_index:04d}-random", task.TASK_NAME, self.split, house_index,
+                (float(xy[0]), float(xy[1])), float(self.rng.uniform(-np.pi, np.pi)), goal, float(dists[k]), []),
+                self.rng)
+            if episode is not None:
+                return episode
         raise RuntimeError(f"could not sample an episode in house {self.split}/{house_index}")
 
     def rotation_period(self, max_episode_steps: int) -> int:

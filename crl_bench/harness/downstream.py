@@ -19,7 +19,7 @@ from crl_bench.checkpoint import CheckpointError, load_encoder, load_state, save
 from crl_bench.envs.episodes import load_episodes
 from crl_bench.harness.evaluate import evaluate, make_eval_env, summarize, write_records
 from crl_bench.models.encoders import make_encoder
-from crl_bench.models.policy import ActorCritic
+from crl_bench.models.policy import GOAL_KEYS, ActorCritic
 from crl_bench.pretrain import set_learner_threads
 from crl_bench.profiles import DownstreamConfig
 from crl_bench.registry import task_class, task_names
@@ -28,9 +28,10 @@ from crl_bench.rl.trainer import PPOTrainer, resolve_device
 
 
 def downstream_tasks() -> tuple[str, ...]:
-    """Tasks a downstream agent is trained and evaluated on: every registered task (one without a
-    goal, ``explore``, trains on its coverage reward and reports coverage)."""
-    return task_names()
+    """Tasks a downstream PPO agent is trained and evaluated on: every registered task whose goal
+    observation :class:`ActorCritic` takes (one without a goal, ``explore``, trains on its coverage
+    reward and reports coverage; InstructionNav's instruction needs the imitation learner of issue 15)."""
+    return tuple(t for t in task_names() if task_class(t).GOAL_KEY in (None, *GOAL_KEYS))
 
 
 class PolicyAgent:

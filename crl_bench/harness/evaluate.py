@@ -19,13 +19,15 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from crl_bench.metrics import COVERAGE_METRICS, GOAL_METRICS
+from crl_bench.metrics import COVERAGE_METRICS, GOAL_METRICS, INSTRUCTION_METRICS
 from crl_bench.registry import task_id, task_info
 
 METRIC_KEYS = GOAL_METRICS
 """The metrics of the goal tasks (habitat's measures), in table order."""
 COVERAGE_KEYS = COVERAGE_METRICS
 """The metric of the exploration task: distinct 0.1 m floor tiles visited in the episode."""
+INSTRUCTION_KEYS = tuple(m for m in INSTRUCTION_METRICS if m not in METRIC_KEYS + ("path_length",))
+"""The metrics instruction following adds to the goal tasks' (nDTW, SDTW, oracle success)."""
 
 
 def metric_keys(task: str) -> tuple[str, ...]:
@@ -88,6 +90,9 @@ class EpisodeRecord:
     steps: int
     path_length: float | None = None
     """The path length the env summed for SPL (float32 step lengths), so SPL recomputes exactly."""
+    ndtw: float | None = None
+    sdtw: float | None = None
+    oracle_success: float | None = None
 
 
 def _unbatch(obs: dict) -> dict:
@@ -149,7 +154,7 @@ def _run_episodes(env: gym.Env, agent: Agent, episode_indices: list, seed: int, 
             task=base.TASK_NAME, split=base.split, episode_id=ep.episode_id, seed=seed,
             start_geodesic_distance=float(base.start_distance[0]),
             positions=positions, actions=actions,
-            **{m: (float(info[m][0]) if m in info else None) for m in METRIC_KEYS},
+            **{m: (float(info[m][0]) if m in info else None) for m in METRIC_KEYS + INSTRUCTION_KEYS},
             tiles_visited=float(info["tiles_visited"][0]), steps=len(actions),
             path_length=float(info["path_length"][0]) if "path_length" in info else None))
     return records

@@ -16,14 +16,14 @@ from mani_skill.vector.wrappers.gymnasium import ManiSkillVectorEnv
 
 from crl_bench.embodiment import LOOK_UP, MOVE_FORWARD, TURN_LEFT, TURN_RIGHT
 from crl_bench.envs.wrappers import RecordEpisode, make_cpu_env
-from crl_bench.registry import task_id, task_names
+from crl_bench.registry import task_class, task_id, task_names
 
 SIZE = 32
 ACTIONS = [MOVE_FORWARD, TURN_LEFT, MOVE_FORWARD, LOOK_UP, TURN_RIGHT, MOVE_FORWARD, MOVE_FORWARD]
 
 
 def _kwargs(task):
-    return {"split": "pretrain" if task == "explore" else "val", "image_size": SIZE}
+    return {"split": "pretrain" if task == "explore" else task_class(task).VAL_SPLIT, "image_size": SIZE}
 
 
 @pytest.mark.parametrize("task", task_names())

@@ -5,17 +5,19 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from crl_bench.envs.episodes import EPISODE_SET_SIZES, generate_episodes, load_episodes
+from crl_bench.envs.episodes import generate_episodes, load_episodes
+from crl_bench.envs.oracle import goal_radius
 from crl_bench.registry import task_class, task_names
 from crl_bench.scenes.house import generate_house
 
+SETS = [(task, split) for task in task_names() for split in task_class(task).EPISODE_SETS]
 
-@pytest.mark.parametrize("task", task_names())
-@pytest.mark.parametrize("split", list(EPISODE_SET_SIZES))
+
+@pytest.mark.parametrize("task, split", SETS)
 def test_regeneration_matches_committed(task, split):
     cls = task_class(task)
     committed = load_episodes(task, split)
-    _, per_house = EPISODE_SET_SIZES[split]
+    per_house = cls.EPISODE_SETS[split].per_house
     fresh = generate_episodes(cls, split, n_houses=2, per_house=per_house)
     assert len(fresh) == 2 * per_house
     assert [e.__dict__ for e in fresh] == [e.__dict__ for e in committed[: len(fresh)]]
@@ -24,13 +26,14 @@ def test_regeneration_matches_committed(task, split):
 @pytest.mark.parametrize("task", task_names())
 def test_episodes_valid(task):
     cls = task_class(task)
-    eps = load_episodes(task, "val")
-    n_houses, per_house = EPISODE_SET_SIZES["val"]
-    assert len(eps) == n_houses * per_house
+    split = cls.VAL_SPLIT
+    eps = load_episodes(task, split)
+    spec = cls.EPISODE_SETS[split]
+    assert len(eps) == spec.n_houses * spec.per_house
     assert len({e.episode_id for e in eps}) == len(eps)
     lo, hi = cls.EPISODE_DISTANCE_RANGE
     for e in eps[:20]:
-        house = generate_house(e.split, e.house_index, cls.HOUSE_CONFIG)
+        house = generate_house(cls.scene_split_of(e.split), e.house_index, cls.HOUSE_CONFIG)
         grid = house.grid(cls.AGENT_RADIUS)
         assert grid.is_navigable(np.array([e.start_position]))[0]
         if not cls.HAS_GOAL:
@@ -43,5 +46,15 @@ def test_episodes_valid(task):
         assert lo <= e.start_geodesic_distance <= hi
         assert len(e.reference_path) >= 2
         path = np.array(e.reference_path)
+        assert np.allclose(path[0], e.start_position)
         length = np.linalg.norm(np.diff(path, axis=0), axis=1).sum()
-        assert length == pytest.approx(e.start_geodesic_distance, rel=0.05, abs=0.1)
+        if cls.REFERENCE_PATH == "grid":  # the shortest path's turning points, start to goal
+            assert length == pytest.approx(e.start_geodesic_distance, rel=0.05, abs=0.1)
+        else:  # the oracle's positions: forward steps, from the start to within its goal radius
+            steps = np.linalg.norm(np.diff(path, axis=0), axis=1)
+            assert np.allclose(steps, 0.25, atol=2e-3)
+            nudges = np.array([(dx, dy) for dx in (-5e-4, 0, 5e-4) for dy in (-5e-4, 0, 5e-4)])
+            assert grid.is_navigable(path[:, None, :] + nudges[None]).any(axis=1).all()  # up to the rounding
+            end = grid.to_cell(path[-1])
+            assert d[end[0], end[1]] < goal_radius(cls) + 0.05
+            assert e.start_geodesic_distance - goal_radius(cls) - 0.1 <= length <= 1.2 * e.start_geodesic_distance

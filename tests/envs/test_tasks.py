@@ -20,7 +20,7 @@ GOAL_TASKS = task_names(goal=True)
 
 
 def env_for(task: str) -> gym.Env:
-    split = "pretrain" if task == "explore" else "val"
+    split = "pretrain" if task == "explore" else task_class(task).VAL_SPLIT
     return shared_env(task_id(task), split=split)
 
 
@@ -228,8 +228,9 @@ def test_unmoved_camera_reuses_the_last_frame_exactly():
         env.close()
 
 
-@pytest.mark.parametrize("task", GOAL_TASKS)
+@pytest.mark.parametrize("task", [t for t in GOAL_TASKS if task_class(t).REFERENCE_PATH == "grid"])
 def test_random_episodes_load_the_full_field_when_the_agent_leaves_the_limited_one(task):
+    # (InstructionNav's random episodes walk the oracle when drawn, which loads the full field.)
     # Random starts are drawn from a field searched only up to distance_range's end; the episode
     # starts on it and must switch to the full field, with exactly its values, once the agent
     # walks out of it.
