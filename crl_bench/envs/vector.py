@@ -371,7 +371,8 @@ def make_vector_env(task: str, num_envs: int, seed: int = 0, backend: str = "aut
         seed: the envs are reset once with env i seeded ``seed + i``; call ``reset`` to reseed.
         backend: ``cpu`` (worker processes; in-process for one env), ``gpu`` (one ``physx_cuda``
             env) or ``auto`` (``gpu`` when CUDA is available).
-        split: scene split passed to the task (its default when None).
+        split: the episode set (or, with ``episodes="random"``, scene split) passed to the task (its
+            default when None).
         rotate_every: steps between forced house rotations (module doc); default: the schedule's
             period on the GPU path with more than one env, never otherwise.
         **env_kwargs: passed to ``gym.make`` of each env (``image_size``, ``episodes``,

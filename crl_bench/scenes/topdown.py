@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 
 import matplotlib
@@ -46,7 +47,10 @@ def draw_topdown(house: House, path: Path, episode=None, agent_radius: float = 0
         if "position" in episode.goal:
             gx, gy = episode.goal["position"]
             ax.plot(gx, gy, "*", color="#2ca02c", ms=11, zorder=8, label="goal")
-        title = f"{house.name}  {episode.episode_id}  goal={episode.goal}  l={episode.start_geodesic_distance:.2f} m"
+        goal = {k: v for k, v in episode.goal.items() if k != "instruction"}
+        title = f"{house.name}  {episode.episode_id}  goal={goal}  l={episode.start_geodesic_distance:.2f} m"
+        if "instruction" in episode.goal:  # InstructionNav: the words under the facts, wrapped
+            title = textwrap.fill(title, 110) + "\n" + textwrap.fill(episode.goal["instruction"], 110)
     else:
         title = house.name
     if trajectory is not None:

@@ -14,7 +14,13 @@ from crl_bench.envs.episodes import load_episodes
 from crl_bench.envs.instructionnav import MAX_INSTRUCTION_TOKENS, VOCAB_FILE, InstructionNavEnv, load_vocabulary
 from crl_bench.envs.objectnav import VIEW_POINT_RADIUS
 from crl_bench.harness.evaluate import OracleAgent, RandomAgent, evaluate, summarize
-from crl_bench.instructions.generate import LANDMARK_DISTANCE, OBJECT_WORDS, ROOM_WORDS, describe_path
+from crl_bench.instructions.generate import (
+    LANDMARK_DISTANCE,
+    OBJECT_WORDS,
+    ROOM_WORDS,
+    VIEW_DISTANCE,
+    describe_path,
+)
 from crl_bench.instructions.vocab import UNK, Vocabulary, tokenize
 from crl_bench.scenes.house import generate_house
 
@@ -128,10 +134,9 @@ def test_instructions_name_only_rooms_and_objects_the_path_passes():
         for obj in landmarks[:-1]:  # passed on the way: close to the path, in its rooms, not behind a wall
             dist = _footprint_distance(obj, path)
             assert dist.min() <= LANDMARK_DISTANCE + 1e-6 and obj.room_id in rooms, (e.episode_id, obj)
-            seen = [k for k in range(int(dist.argmin()) + 1) if dist[k] < 5.0]
-            nearest = [np.clip(path[k], np.subtract(obj.position, obj.half_extent), np.add(obj.position,
-                                                                                        obj.half_extent))
-                       for k in seen]
+            seen = [k for k in range(int(dist.argmin()) + 1) if dist[k] <= VIEW_DISTANCE]
+            lo, hi = np.subtract(obj.position, obj.half_extent), np.add(obj.position, obj.half_extent)
+            nearest = [np.clip(path[k], lo, hi) for k in seen]
             assert any(not _wall_between(house, path[k], q) for k, q in zip(seen, nearest)), (e.episode_id, obj)
 
 
