@@ -97,6 +97,7 @@ class PPOTrainer:
         self.reward_columns = RewardColumns(cfg, method, self.run_dir) if self.diagnostics else None
         self.lane = RepresentationLane(threaded=False)  # threaded during train() where allowed
         self._pending = self._bar = None
+        self._update_start = 0.0
         self._last_arrived: torch.Tensor | None = None
         self.generator = torch.Generator().manual_seed(distributed.worker_seed(cfg.seed))
         if policy is not None:
@@ -139,7 +140,7 @@ class PPOTrainer:
             self.reward_columns.prefetch()  # the held-out frames, before the loop
         try:
             while self.update_idx < self.num_updates:
-                t0 = time.perf_counter()
+                t0 = self._update_start = time.perf_counter()
                 episodes, reward_mean, timing = self.collect(storage)  # logs the previous update's row
                 t1 = time.perf_counter()
                 logs = self.update_policy(storage) if self.policy is not None else {}
@@ -206,7 +207,9 @@ class PPOTrainer:
         logs["rep_wait_s"] = time.perf_counter() - t
         self._check_finite(logs, row["update"])
         row.update(logs)
-        row["fps"] = self.frames_per_update / (time.perf_counter() - t0)
+        # the update's time: to the start of the next one where its representation step ran beside it
+        end = self._update_start if self._update_start > t0 else time.perf_counter()
+        row["fps"] = self.frames_per_update / (end - t0)
         self._log(row)
         if self._bar is not None:
             self._bar.update(1)
