@@ -146,7 +146,9 @@ class PretrainConfig(PPOConfig):
     method's own generator, and the next rollout's reward waits for it, so ``metrics.csv`` is the
     same as with False, timing columns aside (tested). Only for methods whose reward is computed per
     rollout (crl, atc) or without a policy (random), and not under torchrun; checkpoint updates
-    run in sequence. False: in sequence (crl-bench before the change)."""
+    run in sequence. False: in sequence (crl-bench before the change). On the 2-core CPU it gains
+    nothing (BENCHMARKS.md section 12b: the two threads contend for the cores); it can only help
+    where a core is idle."""
     normalize_advantages: bool = False
     """Standardise the advantages of each minibatch. Pretraining: off (every config of the authors'
     code sets ``use_normalized_advantage: False``; the paper is silent): standardising a noisy
