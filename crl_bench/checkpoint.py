@@ -19,7 +19,9 @@ model.state_dict(), "optim": optimizer.state_dict(), "step": 1000}``): tensors a
 path-like keys, the rest of the structure (with typed dict keys, so the integer parameter ids of
 an optimiser state survive) is JSON in the safetensors header metadata.
 
-All files are written atomically: temp file in the same directory, fsync, ``os.replace``.
+All files are written atomically (:func:`crl_bench.files.atomic_write_bytes`: temp file in the same
+directory, fsync, ``os.replace``); a failed write raises :class:`CheckpointWriteError` and keeps the
+previous file. Tensor files are byte-stable: one seed, one file (:func:`crl_bench.files.stable_safetensors`).
 """
 
 from __future__ import annotations
@@ -29,7 +31,6 @@ import hashlib
 import json
 import math
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -38,10 +39,12 @@ import torch
 from safetensors.torch import load as st_load
 from safetensors.torch import save as st_save
 
+from crl_bench.files import CheckpointWriteError, RunFileError, atomic_write_bytes, stable_safetensors
 from crl_bench.models.encoders import ENCODERS, Encoder, make_encoder
 
 __all__ = [
     "CheckpointError",
+    "CheckpointWriteError",
     "ENCODER_FILE",
     "FORMAT_VERSION",
     "MANIFEST_FILE",
@@ -71,8 +74,8 @@ _STATE_KEY = "crl_bench.structure"
 _META_KEY = "crl_bench.meta"
 
 
-class CheckpointError(ValueError):
-    """A checkpoint is missing, corrupt or does not match its declared architecture."""
+class CheckpointError(RunFileError):
+    """A checkpoint is missing, corrupt or does not match its declared architecture (a ``ValueError``)."""
 
 
 def _code_version() -> str:
@@ -96,39 +99,6 @@ def _json_default(obj: Any) -> Any:
     if isinstance(obj, torch.Tensor) and obj.numel() == 1:
         return obj.item()
     raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
-
-
-def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically: a temp file in the same directory, fsync, replace.
-
-    Readers see either the old file or the complete new one, never a partial write. The parent
-    directory is created if needed and fsynced after the rename where the OS allows it.
-    """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-    try:
-        dir_fd = os.open(path.parent, os.O_RDONLY)
-    except OSError:  # pragma: no cover - e.g. Windows
-        return
-    try:
-        os.fsync(dir_fd)
-    except OSError:  # pragma: no cover
-        pass
-    finally:
-        os.close(dir_fd)
 
 
 def _cpu_tensor(t: torch.Tensor) -> torch.Tensor:
@@ -175,7 +145,7 @@ def save_encoder(path_dir: str | os.PathLike, encoder: Encoder, manifest: dict) 
                 f"manifest field {key!r} = {manifest[key]!r} disagrees with the encoder ({value!r})"
             )
     tensors = {k: _cpu_tensor(v) for k, v in encoder.state_dict().items()}
-    blob = st_save(tensors, metadata={"format": "pt", "architecture": arch})
+    blob = stable_safetensors(st_save(tensors, metadata={"format": "pt", "architecture": arch}))
     out = {"config": {}, "frames_seen": 0, **manifest, **derived}
     out["frames_seen"] = int(out["frames_seen"])
     out["code_version"] = manifest.get("code_version", _code_version())
@@ -386,7 +356,7 @@ def save_state(path: str | os.PathLike, tensors: dict[str, Any], meta: dict | No
         }
     except (TypeError, ValueError) as e:
         raise ValueError(f"save_state: meta is not JSON serialisable: {e}") from e
-    atomic_write_bytes(path, st_save(flat, metadata=metadata))
+    atomic_write_bytes(path, stable_safetensors(st_save(flat, metadata=metadata)))
 
 
 def load_state(path: str | os.PathLike) -> tuple[dict[str, Any], dict]:

@@ -10,6 +10,7 @@ from typing import Annotated, Literal
 import tyro
 
 from crl_bench.config_flags import bool_flags, expand_bool_flags, flags_class, set_fields
+from crl_bench.files import NamedError
 from crl_bench.leaderboard.commands import leaderboard
 from crl_bench.profiles import DownstreamConfig, PretrainConfig
 
@@ -406,6 +407,9 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, FileNotFoundError) as e:  # bad input: a clear message, no traceback
         print(f"crl-bench: error: {e}", file=sys.stderr)
         return 2
+    except NamedError as e:  # a failure the message explains (disk full, env workers dead): no traceback either
+        print(f"crl-bench: error: {e}", file=sys.stderr)
+        return 1
     return int(rc or 0)
 
 

@@ -19,6 +19,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from crl_bench.files import atomic_write_bytes
 from crl_bench.metrics import COVERAGE_METRICS, GOAL_METRICS
 from crl_bench.registry import task_id, task_info
 
@@ -162,12 +163,14 @@ def summarize(records: list[EpisodeRecord]) -> dict[str, float]:
     return {m: float(np.mean([getattr(r, m) for r in records])) for m in metric_keys(records[0].task)}
 
 
+def redo_fix(cell_dir: Path) -> str:
+    """The fix of a damaged file of a finished cell: delete the cell, run the command again."""
+    return f"delete the cell directory {cell_dir} and run the same command again to redo that cell"
+
+
 def write_records(records: list[EpisodeRecord], path: Path) -> None:
-    """Write records as JSON lines."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w") as f:
-        for r in records:
-            f.write(json.dumps(r.__dict__) + "\n")
+    """Write records as JSON lines, atomically (a killed write leaves the old file or none)."""
+    atomic_write_bytes(path, "".join(json.dumps(r.__dict__) + "\n" for r in records).encode())
 
 
 def logged_path_length(record: dict) -> float:

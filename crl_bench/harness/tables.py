@@ -24,7 +24,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from crl_bench.bootstrap import cluster_counts, draw, interval, mean_se  # noqa: E402
-from crl_bench.harness.evaluate import COVERAGE_KEYS, METRIC_KEYS, metric_keys  # noqa: E402
+from crl_bench.files import load_json, load_jsonl  # noqa: E402
+from crl_bench.harness.evaluate import COVERAGE_KEYS, METRIC_KEYS, metric_keys, redo_fix  # noqa: E402
 from crl_bench.plots import save_figure  # noqa: E402
 from crl_bench.probes.cells import PROBE_TASK  # noqa: E402
 
@@ -62,7 +63,7 @@ def find_cells(run_dirs: list[Path], probe: bool = False) -> list[dict]:
         if not d.exists():
             raise FileNotFoundError(f"{d} does not exist")
         for path in sorted(d.rglob("cell.json")):
-            data = json.loads(path.read_text())
+            data = load_json(path, redo_fix(path.parent))
             if {"method", "task", "seed"} <= set(data) and (data["task"] == PROBE_TASK) == probe:
                 cells.append({**data, "_dir": str(path.parent)})
     return cells
@@ -103,7 +104,7 @@ def _read_episodes(cell: dict) -> list[dict] | None:
     path = Path(cell["_dir"]) / "episodes.jsonl"
     if not path.is_file():
         return None
-    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    return load_jsonl(path, redo_fix(path.parent), required=("episode_id",))
 
 
 def reference_of(methods: list[str], task: str, aggs: dict) -> str:
