@@ -61,7 +61,8 @@ def run_pretraining(cfg: PretrainConfig, out: Path, resume: bool = False, weight
     else:  # the exploration schedule: STOP as cfg says
         env_kwargs["stop_ends_episode"] = cfg.stop_ends_episode
     envs = make_vector_env(task, cfg.num_envs, seed=distributed.worker_seed(cfg.seed), backend=cfg.backend,
-                           split=split, **env_kwargs)
+                           split=split, worker_restarts=cfg.worker_restarts, worker_timeout_s=cfg.worker_timeout_s,
+                           **env_kwargs)
     try:
         policy = None
         if cls.uses_policy:

@@ -50,12 +50,25 @@ class PPOConfig:
     """Torch device for learning: cpu, cuda, auto."""
     wandb: bool = False
     """Also log to wandb (offline mode unless WANDB_MODE is set; ``pip install 'crl-bench[wandb]'``)."""
+    worker_restarts: int = 3
+    """Times the env worker processes (CPU backend, num_envs > 1) are replaced after one dies or hangs,
+    episodes in flight ending truncated; the next failure stops the run with EnvWorkerError, its last
+    checkpoint kept (crl_bench/envs/workers.py)."""
+    worker_timeout_s: float = 600.0
+    """Seconds an env worker may take to build its env or answer a reset, step or call (house loads
+    included) before it counts as hung and is replaced."""
 
     def replace(self, **changes):
         """A copy with some fields changed (unknown field names raise)."""
         return dataclasses.replace(self, **changes)
 
     def __post_init__(self):
+        restarts = self.worker_restarts
+        if isinstance(restarts, bool) or not isinstance(restarts, int) or restarts < 0:
+            raise ValueError(f"worker_restarts must be an int >= 0, got {self.worker_restarts!r}")
+        if isinstance(self.worker_timeout_s, bool) or not isinstance(self.worker_timeout_s, (int, float)) \
+                or not self.worker_timeout_s > 0:
+            raise ValueError(f"worker_timeout_s must be a number of seconds > 0, got {self.worker_timeout_s!r}")
         if self.wandb:
             from crl_bench.tracking import check_wandb
 

@@ -32,6 +32,18 @@ rotates houses itself: every ``rotate_every`` steps (default: the schedule's per
 :meth:`~crl_bench.envs.schedule.EpisodeSchedule.rotation_period`) it resets all envs into new houses,
 reporting every episode in flight as truncated (``final_obs``/``final_info`` as for any finished
 episode). CPU workers change houses on their own resets and never rotate.
+
+Dead workers (CPU path, :mod:`crl_bench.envs.workers`): when a worker process dies or does not answer
+within ``worker_timeout_s``, every worker is replaced and reset, and the step returns the fresh
+episodes' first observations with every episode in flight truncated (``final_obs``/``final_info``:
+the last observation and info seen; ``info["workers_restarted"]`` True); the action of that step is
+not played. After ``worker_restarts`` replacements the next failure raises
+:class:`~crl_bench.envs.workers.EnvWorkerError`.
+
+Resuming: :meth:`BatchedEnv.get_resume_state` returns everything the next steps depend on (each
+env's state, episode and episode schedule, and the episode counters here) and
+:meth:`BatchedEnv.set_resume_state` puts it back, so a checkpointed run continues exactly as if it
+had not stopped (``crl_bench.rl.resume``).
 """
 
 from __future__ import annotations
@@ -42,14 +54,23 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch
-from gymnasium.vector import AsyncVectorEnv, AutoresetMode
+from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
+from crl_bench.envs.workers import (  # noqa: F401  (make_worker_env, declared_spaces: re-exported)
+    SLOW_S,
+    EnvWorkerError,
+    WorkerPool,
+    WorkersRestarted,
+    _WorkerEnvFn,
+    declared_spaces,
+    make_worker_env,
+)
 from crl_bench.metrics import COVERAGE_METRICS, GOAL_METRICS
 from crl_bench.registry import task_id
 
-__all__ = ["BACKENDS", "METRIC_KEYS", "BatchedEnv", "gymnasium_finals", "make_vector_env", "make_worker_env",
-           "maniskill_finals"]
+__all__ = ["BACKENDS", "METRIC_KEYS", "BatchedEnv", "EnvWorkerError", "gymnasium_finals", "make_vector_env",
+           "make_worker_env", "maniskill_finals"]
 
 BACKENDS = ("auto", "cpu", "gpu")
 """Valid ``backend`` arguments of :func:`make_vector_env`."""
@@ -59,99 +80,6 @@ METRIC_KEYS = GOAL_METRICS + COVERAGE_METRICS
 
 _NOT_INFO = ("final_obs", "final_info", "final_observation", "episode", "reconfigure")
 _RESERVED_KWARGS = ("num_envs", "sim_backend")
-
-
-# ---------------------------------------------------------------------------- workers (cpu)
-def make_worker_env(env_id: str, env_kwargs: dict, lp_threads: int | None = None) -> gym.Env:
-    """One unbatched numpy env of a worker process (top-level, so it pickles by reference).
-
-    ``lp_threads``: lavapipe rasteriser threads of this worker (``LP_NUM_THREADS``, read when the
-    renderer starts; a value already in the environment wins). With as many workers as cores,
-    one thread each is ~20% faster than lavapipe's default of one per core (BENCHMARKS.md).
-
-    Once the modules are imported, the worker moves every object it holds into the garbage
-    collector's permanent generation (``gc.freeze``): ManiSkill runs a full ``gc.collect()`` each
-    time a new house is loaded, and without hundreds of thousands of long-lived module objects to
-    traverse it takes ~1 ms instead of ~0.1 s.
-    """
-    import gc
-
-    if lp_threads is not None:
-        os.environ.setdefault("LP_NUM_THREADS", str(int(lp_threads)))
-    torch.set_num_threads(1)
-    from mani_skill.utils.wrappers.gymnasium import CPUGymWrapper
-
-    import crl_bench.envs  # noqa: F401  (registers the tasks in a fresh process)
-
-    gc.freeze()  # the worker's own process: nothing imported so far is garbage
-    return CPUGymWrapper(gym.make(env_id, num_envs=1, sim_backend="physx_cpu", **env_kwargs))
-
-
-class _SpaceStub(gym.Env):
-    """What the parent's ``AsyncVectorEnv`` builds instead of a real env: the task's declared spaces
-    (:meth:`NavEnv.observation_space_for`), which gymnasium then checks against every worker's."""
-
-    metadata = {"autoreset_mode": AutoresetMode.SAME_STEP}
-
-    def __init__(self, observation_space: gym.Space, action_space: gym.Space):
-        self.observation_space, self.action_space = observation_space, action_space
-
-
-class _FailedEnv(_SpaceStub):
-    """Stands in for a worker env whose creation raised: re-raises on first use (the first reset).
-
-    gymnasium's worker builds its env outside its error handling, so a failing constructor would
-    reach the parent as a bare broken pipe; raised from a command, it comes back with its message.
-    """
-
-    def __init__(self, exc: BaseException, observation_space: gym.Space, action_space: gym.Space):
-        super().__init__(observation_space, action_space)
-        self.exc = exc
-
-    def reset(self, *args, **kwargs):
-        raise self.exc
-
-    def step(self, *args, **kwargs):
-        raise self.exc
-
-    def get_wrapper_attr(self, name: str):
-        raise self.exc
-
-    def close(self):
-        pass
-
-
-class _WorkerEnvFn:
-    """Picklable env factory: the real env in a worker, a :class:`_SpaceStub` in the parent.
-
-    ``AsyncVectorEnv`` calls its first factory in the parent to learn the spaces; building a real
-    env there would cost seconds and a renderer, so the stub declares them.
-    """
-
-    def __init__(self, env_id: str, env_kwargs: dict, lp_threads: int | None = None):
-        self.env_id, self.env_kwargs, self.parent_pid = env_id, env_kwargs, os.getpid()
-        self.lp_threads = lp_threads
-
-    def __call__(self) -> gym.Env:
-        if os.getpid() == self.parent_pid:
-            return _SpaceStub(*declared_spaces(self.env_id, self.env_kwargs))
-        try:
-            return make_worker_env(self.env_id, self.env_kwargs, self.lp_threads)
-        except Exception as exc:
-            return _FailedEnv(exc, *declared_spaces(self.env_id, self.env_kwargs))
-
-
-def declared_spaces(env_id: str, env_kwargs: dict) -> tuple[gym.spaces.Dict, gym.spaces.Discrete]:
-    """The unbatched observation and action spaces of an env, from its class (no env is built)."""
-    import inspect
-
-    from crl_bench.embodiment import ACTION_NAMES
-    from crl_bench.envs.nav_base import NavEnv
-    from crl_bench.registry import task_class
-
-    cls = task_class(env_id)
-    size = env_kwargs.get("image_size", inspect.signature(NavEnv.__init__).parameters["image_size"].default)
-    return cls.observation_space_for(size), gym.spaces.Discrete(len(ACTION_NAMES))
 
 
 # ---------------------------------------------------------------------------- conversions
@@ -229,6 +157,13 @@ class BatchedEnv(gym.vector.VectorEnv):
         self._returns = torch.zeros(self.num_envs, device=self.device)
         self._lengths = torch.zeros(self.num_envs, dtype=torch.long, device=self.device)
         self._metric_keys: tuple[str, ...] | None = None
+        self._last: tuple[dict, dict] | None = None  # the last observation and info returned (finals of a restart)
+        self._restarted: WorkersRestarted | None = None  # workers replaced outside step(): the next step reports it
+
+    @property
+    def worker_restarts(self) -> int:
+        """Times the worker processes were replaced (:mod:`crl_bench.envs.workers`; 0 in-process)."""
+        return getattr(self._vec, "restarts", 0)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """Reset every env (env i seeded ``seed + i``); returns ``(obs, info)``, batched."""
@@ -243,7 +178,10 @@ class BatchedEnv(gym.vector.VectorEnv):
         self._returns.zero_()
         self._lengths.zero_()
         self._since_rotation = 0
-        return obs, _batched_info(info, self.num_envs, self.device)
+        self._restarted = None
+        out = _batched_info(info, self.num_envs, self.device)
+        self._last = (obs, out)
+        return obs, out
 
     def _check_actions(self, actions) -> torch.Tensor:
         a = torch.as_tensor(actions)
@@ -266,8 +204,14 @@ class BatchedEnv(gym.vector.VectorEnv):
         if self._metric_keys is None:
             raise RuntimeError("call reset() before step()")
         a = self._check_actions(actions)
+        if self._restarted is not None:
+            return self._after_restart()
         if self._kind == "gymnasium":
-            obs, reward, term, trunc, info = self._vec.step(a.numpy())
+            try:
+                obs, reward, term, trunc, info = self._vec.step(a.numpy())
+            except WorkersRestarted as r:
+                self._restarted = r
+                return self._after_restart()
             obs = _obs_to_torch(obs)
         else:
             obs, reward, term, trunc, info = self._vec.step(a.to(self.device))
@@ -282,9 +226,27 @@ class BatchedEnv(gym.vector.VectorEnv):
         if self.rotate_every is not None and self._since_rotation >= self.rotate_every:
             obs, info, trunc, done, final_info = self._rotate(obs, info, final_info, term, trunc, done)
         out = _batched_info(info, self.num_envs, self.device)
+        self._last = (obs, dict(out))
         out.update(final_obs=final_obs, _final_obs=done, final_info=final_info, _final_info=done, done_mask=done,
                    episode=self._episode_metrics(reward, done, final_info), _episode=done)
         return obs, reward, term, trunc, out
+
+    def _after_restart(self):
+        """The step in which the workers were replaced: the fresh episodes' first observations, every
+        episode in flight truncated with the last observation and info seen as its finals."""
+        r, self._restarted = self._restarted, None
+        n, dev = self.num_envs, self.device
+        obs = _obs_to_torch(r.obs)
+        last_obs, last_info = self._last
+        done = torch.ones(n, dtype=torch.bool, device=dev)
+        term = torch.zeros(n, dtype=torch.bool, device=dev)
+        reward = torch.zeros(n, device=dev)
+        out = _batched_info(r.info, n, dev)
+        self._last = (obs, dict(out))
+        out.update(final_obs=_clone(last_obs), _final_obs=done, final_info=last_info, _final_info=done, done_mask=done,
+                   episode=self._episode_metrics(reward, done, last_info, stepped=False), _episode=done,
+                   workers_restarted=done.clone())
+        return obs, reward, term, done.clone(), out
 
     def _rotate(self, obs, info, final_info, term, trunc, done):
         """Reset every env into new houses; episodes in flight end truncated, their finals being
@@ -297,9 +259,9 @@ class BatchedEnv(gym.vector.VectorEnv):
         trunc = trunc | ~term
         return _clone(obs), info, trunc, term | trunc, merged
 
-    def _episode_metrics(self, reward, done, final_info) -> dict[str, torch.Tensor]:
+    def _episode_metrics(self, reward, done, final_info, stepped: bool = True) -> dict[str, torch.Tensor]:
         self._returns += reward
-        self._lengths += 1
+        self._lengths += int(stepped)
         episode = {}
         for k in self._metric_keys:
             v = torch.zeros(self.num_envs, device=self.device)
@@ -321,7 +283,46 @@ class BatchedEnv(gym.vector.VectorEnv):
         if self._kind == "maniskill":
             attr = getattr(self._vec.unwrapped, name)
             return attr(*args, **kwargs) if callable(attr) else attr
-        return _batch_results(self._vec.call(name, *args, **kwargs))
+        try:
+            return _batch_results(self._vec.call(name, *args, **kwargs))
+        except WorkersRestarted as r:  # the next step reports the restart; ask the fresh workers
+            self._restarted = r
+            return _batch_results(self._vec.call(name, *args, **kwargs))
+
+    def get_resume_state(self) -> dict | None:
+        """Everything the next steps depend on, to resume a run exactly where it stopped: each env's
+        :meth:`~crl_bench.envs.state.StateMixin.get_resume_state` and this batch's episode counters
+        (None where the envs cannot give theirs, e.g. a fake env, or workers were just replaced)."""
+        if self._restarted is not None or self._last is None:
+            return None
+        try:
+            envs = (list(self._vec.call("get_resume_state")) if self._kind == "gymnasium"
+                    else [self._vec.unwrapped.get_resume_state()])
+        except (AttributeError, WorkersRestarted):
+            return None
+        return {"envs": envs, "returns": self._returns.cpu().clone(), "lengths": self._lengths.cpu().clone(),
+                "since_rotation": self._since_rotation, "kind": self._kind, "num_envs": self.num_envs}
+
+    def set_resume_state(self, state: dict) -> dict[str, torch.Tensor]:
+        """Restore :meth:`get_resume_state` (the houses are loaded again where needed); returns the
+        observation the envs render there. ValueError if it is another batch's state."""
+        if state.get("kind") != self._kind or int(state.get("num_envs", -1)) != self.num_envs:
+            raise ValueError(f"the saved env state is of {state.get('num_envs')} {state.get('kind')} env(s), these are "
+                             f"{self.num_envs} {self._kind} env(s)")
+        if self._kind == "gymnasium":
+            self._vec.set_attr("pending_resume_state", list(state["envs"]))
+            obs, info = self._vec.reset(options={"resume": True})
+            obs = _obs_to_torch(obs)
+        else:
+            self._vec.unwrapped.pending_resume_state = state["envs"][0]
+            obs, info = self._vec.reset(options={"resume": True})
+            obs = _clone(obs)
+        self._returns.copy_(torch.as_tensor(state["returns"]).to(self._returns))
+        self._lengths.copy_(torch.as_tensor(state["lengths"]).to(self._lengths))
+        self._since_rotation = int(state["since_rotation"])
+        self._restarted = None
+        self._last = (obs, _batched_info(info, self.num_envs, self.device))
+        return obs
 
     def render_seconds(self) -> float:
         """Seconds the envs have spent rendering so far, averaged over worker processes (they render
@@ -362,7 +363,8 @@ def _batch_results(results) -> Any:
 
 # ---------------------------------------------------------------------------- factory
 def make_vector_env(task: str, num_envs: int, seed: int = 0, backend: str = "auto", split: str | None = None,
-                    rotate_every: int | None = None, **env_kwargs) -> BatchedEnv:
+                    rotate_every: int | None = None, worker_restarts: int = 0, worker_timeout_s: float | None = None,
+                    **env_kwargs) -> BatchedEnv:
     """Make ``num_envs`` envs of ``task`` (short name or gym id) as one :class:`BatchedEnv`.
 
     Args:
@@ -374,6 +376,9 @@ def make_vector_env(task: str, num_envs: int, seed: int = 0, backend: str = "aut
         split: scene split passed to the task (its default when None).
         rotate_every: steps between forced house rotations (module doc); default: the schedule's
             period on the GPU path with more than one env, never otherwise.
+        worker_restarts, worker_timeout_s: the CPU path's worker processes: times they may be
+            replaced after one dies or hangs, and seconds to wait for an answer (None: for ever;
+            :class:`~crl_bench.envs.workers.WorkerPool`). Unused in-process.
         **env_kwargs: passed to ``gym.make`` of each env (``image_size``, ``episodes``,
             ``max_episode_steps``, ...); ``num_envs`` and ``sim_backend`` are set here.
     """
@@ -398,8 +403,9 @@ def make_vector_env(task: str, num_envs: int, seed: int = 0, backend: str = "aut
             raise ValueError("rotate_every is for the GPU path (one env of many sub-scenes); CPU workers change "
                              "houses on their own resets")
         lp_threads = max(1, (os.cpu_count() or 1) // num_envs)  # the cores shared among the workers
-        fns = [_WorkerEnvFn(env_id, dict(env_kwargs), lp_threads) for _ in range(num_envs)]
-        vec = AsyncVectorEnv(fns, shared_memory=False, context="forkserver", autoreset_mode=AutoresetMode.SAME_STEP)
+        build_s = None if worker_timeout_s is None else max(worker_timeout_s, SLOW_S)
+        fns = [_WorkerEnvFn(env_id, dict(env_kwargs), lp_threads, build_s) for _ in range(num_envs)]
+        vec = WorkerPool(fns, max_restarts=worker_restarts, timeout_s=worker_timeout_s, seed=seed)
         env = BatchedEnv(vec, "gymnasium", env_id, "cpu")
     else:
         from mani_skill.vector.wrappers.gymnasium import ManiSkillVectorEnv
