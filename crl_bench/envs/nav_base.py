@@ -180,8 +180,11 @@ class NavEnv(StateMixin, GoalFieldsMixin, HouseCameraMixin, BaseEnv):
         """Reset (all envs, or ``options["env_idx"]``); ``options["episode_index"]`` picks fixed
         episodes (an int, or one per reset env); otherwise the schedule draws them from its seeded
         rng (``options["new_houses"]``: a full reset loads new houses now). ``options["reset_to_env_states"]``
-        restores saved states instead (:meth:`set_state_dict`)."""
+        restores saved states instead (:meth:`set_state_dict`); ``options["resume"]`` restores
+        :attr:`pending_resume_state` (:meth:`get_resume_state`: a resumed run)."""
         options = dict(options or {})
+        if options.pop("resume", False):  # back to where a run stopped (StateMixin.get_resume_state)
+            return self._reset_to_resume_state(super().reset, options)
         if seed is not None:
             s = int(seed[0] if isinstance(seed, (list, tuple, np.ndarray)) else seed)
             self.schedule.seed(s)

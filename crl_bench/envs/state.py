@@ -7,6 +7,10 @@ reads and writes: the agent (pose, path length, STOP, the last collision), ManiS
 start and previous goal distances, the house and the fixed episode played (``house_index``;
 ``episode_index``, -1 for a random episode) and the task's goal tensors (``TASK_STATE``). After
 ``set_state_dict(get_state_dict())`` the next step is identical.
+For resuming a run, :meth:`StateMixin.get_resume_state` adds what the state leaves out: the episodes
+being played (a random episode's goal included) and the episode schedule (its rng and counters);
+``reset(options={"resume": True})`` restores :attr:`~StateMixin.pending_resume_state`, after which
+the env steps, resets and draws its next episodes exactly as the saved one would have.
 ``reset(options={"reset_to_env_states": {"env_states": s}})`` restores ``s`` instead of drawing an
 episode, loading the state's houses first if they differ (a full reset); ``set_state_dict`` alone
 may switch an env to another fixed episode of its loaded house. A random episode of a goal task
@@ -15,7 +19,11 @@ may switch an env to another fixed episode of its loaded house. A random episode
 
 from __future__ import annotations
 
+import dataclasses
+
 import torch
+
+from crl_bench.envs.episodes import Episode
 
 AGENT_KEYS = ("position", "heading", "pitch", "path_length", "called_stop", "last_collision")
 """Fields of :class:`crl_bench.embodiment.AgentState` in the state."""
@@ -27,6 +35,37 @@ class StateMixin:
 
     TASK_STATE: tuple[str, ...] = ()
     """Names of the task's per-env goal tensors (attributes of the env) included in the state."""
+    pending_resume_state: dict | None = None
+    """A :meth:`get_resume_state` that ``reset(options={"resume": True})`` restores (then cleared);
+    set as an attribute so each worker of a vector env gets its own (``set_attr``)."""
+
+    def get_resume_state(self) -> dict:
+        """Everything the env's next steps and episodes depend on: :meth:`get_state_dict` (on the
+        CPU), the episodes being played and the episode schedule's rng and counters. Picklable and
+        storable by :func:`crl_bench.checkpoint.save_state`."""
+        return {"state": {k: v.cpu() for k, v in self.get_state_dict().items()},
+                "episodes": [dataclasses.asdict(e) for e in self.current_episodes],
+                "schedule": self.schedule.state_dict()}
+
+    def _reset_to_resume_state(self, base_reset, options: dict):
+        """``reset(options={"resume": True})``: load the saved houses (a full reset where they differ),
+        start the saved episodes, then restore the saved state and schedule (``base_reset``: ManiSkill's reset)."""
+        snap, self.pending_resume_state = self.pending_resume_state, None
+        if not isinstance(snap, dict) or not {"state", "episodes", "schedule"} <= set(snap):
+            raise ValueError("reset(options={'resume': True}) restores pending_resume_state, which must be a "
+                             f"get_resume_state() dict; got {type(snap).__name__}")
+        episodes = [Episode.from_dict(e) for e in snap["episodes"]]
+        if len(episodes) != self.num_envs:
+            raise ValueError(f"the resume state holds {len(episodes)} env(s), this env has {self.num_envs}")
+        houses = [ep.house_index for ep in episodes]
+        if houses != self.loaded_houses:
+            options["reconfigure"], self._pending_houses = True, houses
+        self._chosen = dict(enumerate(episodes))
+        _, info = base_reset(seed=None, options=options)
+        self.set_state_dict(snap["state"])
+        self.schedule.load_state_dict(snap["schedule"])
+        info = {**self.get_info(), "reconfigure": info.get("reconfigure", False)}
+        return self.get_obs(info), info
 
     def _episode_indices(self) -> torch.Tensor:
         fixed = self.fixed_episodes

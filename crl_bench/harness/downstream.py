@@ -17,7 +17,8 @@ import torch
 
 from crl_bench.checkpoint import CheckpointError, load_encoder, load_state, save_state
 from crl_bench.envs.episodes import load_episodes
-from crl_bench.harness.evaluate import evaluate, make_eval_env, summarize, write_records
+from crl_bench.files import atomic_write_bytes, load_json
+from crl_bench.harness.evaluate import evaluate, make_eval_env, redo_fix, summarize, write_records
 from crl_bench.models.encoders import make_encoder
 from crl_bench.models.policy import ActorCritic
 from crl_bench.pretrain import set_learner_threads
@@ -68,7 +69,11 @@ def build_policy(cfg: DownstreamConfig, encoder_dir: Path | None) -> ActorCritic
         encoder = make_encoder(cfg.encoder, cfg.image_size)
         freeze = False
     else:
-        encoder, manifest = load_encoder(encoder_dir)
+        try:
+            encoder, manifest = load_encoder(encoder_dir)
+        except CheckpointError as e:  # the fix: crl-bench run exports its own encoders again from the checkpoint
+            raise CheckpointError(f"{e}; replace the encoder {encoder_dir} (one crl-bench run pretrained: delete the "
+                                  "directory and run the same command again to export it anew)") from None
         if manifest["input_size"] != cfg.image_size:
             raise CheckpointError(
                 f"encoder {encoder_dir} was trained on {manifest['input_size']}px images but task "
@@ -95,7 +100,7 @@ def run_cell(cfg: DownstreamConfig, encoder_dir: Path | None, cell_dir: Path, pr
     cell_dir = Path(cell_dir)
     done = cell_dir / "cell.json"
     if done.exists():
-        return json.loads(done.read_text())
+        return load_json(done, redo_fix(cell_dir))
     start = time.perf_counter()
     dctx = distributed.init_from_environment(cfg.device)
     device = resolve_device(cfg.device)
@@ -108,7 +113,8 @@ def run_cell(cfg: DownstreamConfig, encoder_dir: Path | None, cell_dir: Path, pr
                       "episodes_per_house": cfg.episodes_per_house, "min_steps_per_house": cfg.min_steps_per_house,
                       "slack_reward": cfg.slack_reward, "distance_range": cfg.train_distance}  # None: the task's
         envs = make_vector_env(cfg.task, cfg.num_envs, seed=distributed.worker_seed(cfg.seed), backend=cfg.backend,
-                               split="train", **env_kwargs)
+                               split="train", worker_restarts=cfg.worker_restarts,
+                               worker_timeout_s=cfg.worker_timeout_s, **env_kwargs)
         try:
             PPOTrainer(cfg, envs, policy, None, cell_dir, intrinsic=False, device=device).train(
                 resume=True, progress=progress)
@@ -117,10 +123,13 @@ def run_cell(cfg: DownstreamConfig, encoder_dir: Path | None, cell_dir: Path, pr
         if dctx.is_main:
             save_state(policy_path, {"policy": policy.state_dict()}, {"config": asdict(cfg)})
     else:
-        policy.load_state_dict(load_state(policy_path)[0]["policy"])
+        try:
+            policy.load_state_dict(load_state(policy_path)[0]["policy"])
+        except (CheckpointError, KeyError, RuntimeError) as e:
+            raise CheckpointError(f"{policy_path} is not this cell's policy ({e}); {redo_fix(cell_dir)}") from None
     if not dctx.is_main:  # rank 0 evaluates; the other workers wait for its results
         distributed.barrier()
-        return json.loads(done.read_text())
+        return load_json(done, redo_fix(cell_dir))
     env = make_eval_env(cfg.task, cfg.eval_split, image_size=cfg.image_size, max_episode_steps=cfg.max_episode_steps)
     try:
         records = evaluate(env, PolicyAgent(policy, seed=cfg.seed), eval_episode_indices(cfg), seed=cfg.seed,
@@ -132,9 +141,7 @@ def run_cell(cfg: DownstreamConfig, encoder_dir: Path | None, cell_dir: Path, pr
                "freeze_encoder": cfg.freeze_encoder and cfg.method != "scratch",
                "encoder_dir": str(encoder_dir) if encoder_dir else None, **summarize(records),
                "wall_s": round(time.perf_counter() - start, 1)}
-    tmp = done.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(results, indent=2))
-    tmp.replace(done)
+    atomic_write_bytes(done, json.dumps(results, indent=2).encode())
     distributed.barrier()
     return results
 

@@ -5,7 +5,9 @@ reward, normalised by the running std of the discounted intrinsic return, or the
 compute GAE with bootstrap on truncation; run PPO epochs over minibatches of whole env sequences;
 let the method train its representation on the rollout's frames; log; checkpoint atomically
 every ``checkpoint_every`` updates. ``resume=True`` continues from the last checkpoint with the
-same frame count. The math (GAE, losses, normalisers) lives in :mod:`crl_bench.rl.ppo_math`.
+same frame count; the checkpoint also holds the envs' states and the rollout's carried inputs
+(:mod:`crl_bench.rl.resume`), so a resumed run continues exactly as an uninterrupted one. The
+math (GAE, losses, normalisers) lives in :mod:`crl_bench.rl.ppo_math`.
 
 Under ``torchrun`` (:mod:`crl_bench.rl.distributed`) each worker collects from its own envs,
 gradients are averaged over workers (DD-PPO), frames count over all workers, and only rank 0
@@ -14,7 +16,6 @@ writes files.
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 import os
@@ -38,12 +39,15 @@ from crl_bench.diagnostics import (
 )
 from crl_bench.embodiment import ACTION_NAMES
 from crl_bench.envs.vector import BatchedEnv
+from crl_bench.files import remove_stale_temp_files
 from crl_bench.methods.base import Method
 from crl_bench.models.policy import ActorCritic
 from crl_bench.profiles import PretrainConfig
 from crl_bench.registry import task_info
 from crl_bench.rl import distributed
 from crl_bench.rl.ppo_math import IntrinsicRewardScaler, ppo_losses
+from crl_bench.rl.resume import restore_rollout, rollout_state
+from crl_bench.rl.run_log import append_row, keep_rows_through
 from crl_bench.rl.storage import RolloutStorage, obs_spec_from_batch
 
 CHECKPOINT = "checkpoint/state.safetensors"
@@ -119,6 +123,8 @@ class PPOTrainer:
             raise ValueError(f"the run directory {self.run_dir} is not writable; give --out a writable directory")
         if resume and (self.run_dir / CHECKPOINT).exists():
             self.load_checkpoint()  # before config.json is written: a foreign checkpoint leaves the directory as it was
+        elif self.dist.is_main:
+            self._truncate_metrics()  # starting at update 0: rows of an earlier start of this run go
         if self.dist.is_main:
             (self.run_dir / "config.json").write_text(json.dumps(asdict(self.cfg), indent=2))
         obs, _ = self.envs.reset(seed=distributed.worker_seed(self.cfg.seed) + 1000 * self.update_idx)
@@ -127,6 +133,7 @@ class PPOTrainer:
         storage = RolloutStorage(self.cfg.rollout_steps, self.num_envs, obs_spec_from_batch(obs),
                                  hidden_size=self.policy.hidden_size if self.policy else 1, device=self.device)
         storage.reset(obs, self.policy.initial_state(self.num_envs) if self.policy else None)
+        self._restore_rollout(storage)
         bar = tqdm(total=self.num_updates, initial=self.update_idx, disable=not progress or not self.dist.is_main,
                    unit="update",
                    desc=f"{self.cfg.method} {self.envs.task}")
@@ -356,23 +363,7 @@ class PPOTrainer:
             return
         if self.cfg.wandb:
             self._wandb().log(row, step=row["frames"])
-        new = not self.metrics_path.exists()
-        fields = list(row)
-        if not new:
-            with open(self.metrics_path) as f:
-                header = next(csv.reader(f), [])
-            fields = header + [k for k in row if k not in header]
-            if fields != header:  # a new column appeared: rewrite with the wider header
-                rows = list(csv.DictReader(open(self.metrics_path)))
-                with open(self.metrics_path, "w", newline="") as f:
-                    w = csv.DictWriter(f, fieldnames=fields)
-                    w.writeheader()
-                    w.writerows(rows)
-        with open(self.metrics_path, "a", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=fields, restval="")
-            if new:
-                w.writeheader()
-            w.writerow(row)
+        append_row(self.metrics_path, row)
 
     def _wandb(self):
         """The wandb run of the run directory (:mod:`crl_bench.tracking`: offline unless WANDB_MODE
@@ -384,6 +375,11 @@ class PPOTrainer:
     def _state(self) -> dict:
         state = {"reward_norm": self.reward_norm.state_dict(), "generator": self.generator.get_state(),
                  "torch_rng": torch.get_rng_state()}
+        rollout = rollout_state(self.envs, getattr(self, "_storage", None))
+        if rollout is not None:
+            state["rollout"] = rollout
+        if isinstance(getattr(self.method, "generator", None), torch.Generator):
+            state["method_generator"] = self.method.generator.get_state()
         if self.policy is not None:
             state["policy"] = self.policy.state_dict()
             state["policy_opt"] = self.optimizer.state_dict()
@@ -399,16 +395,20 @@ class PPOTrainer:
         if not self.dist.is_main:
             distributed.barrier()
             return path
-        path.parent.mkdir(parents=True, exist_ok=True)
         save_state(path, self._state(), {"update": self.update_idx, "frames": self.frames,
-                                         "config": asdict(self.cfg)})
+                                         "config": asdict(self.cfg)})  # CheckpointWriteError keeps the last good one
         distributed.barrier()
         return path
 
     def load_checkpoint(self) -> None:
         """Restore from the run's checkpoint (names the problem if it is corrupt or foreign)."""
         path = self.run_dir / CHECKPOINT
-        state, meta = load_state(path)
+        remove_stale_temp_files(path)  # a write the kill interrupted
+        try:
+            state, meta = load_state(path)
+        except CheckpointError as e:
+            raise CheckpointError(f"{e}; --resume cannot continue from it: move the run directory {self.run_dir} "
+                                  "away to start the run over, or use a new --out") from None
         saved = meta.get("config", {})
         if saved.get("method") != self.cfg.method:
             raise CheckpointError(f"{path} belongs to method {saved.get('method')!r}, not {self.cfg.method!r}")
@@ -428,27 +428,36 @@ class PPOTrainer:
                 for k, o in self.method.optimizers().items():
                     o.load_state_dict(state["method_opt"][k])
                 self.method.load_extra_state(state.get("method_extra", {}))
+                if "method_generator" in state:
+                    self.method.generator.set_state(state["method_generator"])
         except (KeyError, RuntimeError, ValueError) as e:
             raise CheckpointError(f"{path} does not match this run's models: {e}") from e
         self.reward_norm.load_state_dict(state["reward_norm"])
         self.generator.set_state(state["generator"])
         torch.set_rng_state(state["torch_rng"])
         self.update_idx, self.frames = int(meta["update"]), int(meta["frames"])
-        self._truncate_metrics()
+        self._resume = (state.get("rollout"), state["torch_rng"])
+        if self.dist.is_main:
+            self._truncate_metrics()
+
+    def _restore_rollout(self, storage: RolloutStorage) -> None:
+        """Keep ``storage`` for checkpoints; after :meth:`load_checkpoint`, put the checkpoint's env
+        states and rollout inputs back (:mod:`crl_bench.rl.resume`) and its torch RNG state again."""
+        self._storage = storage
+        saved, rng = getattr(self, "_resume", (None, None))
+        self._resume = (None, None)
+        if saved is not None:
+            try:
+                restore_rollout(self.envs, storage, saved)
+            except (KeyError, ValueError) as e:
+                raise CheckpointError(f"{self.run_dir / CHECKPOINT}: its env state does not fit this run's envs "
+                                      f"({e}); use a new --out") from e
+        if rng is not None:
+            torch.set_rng_state(rng)  # the env resets since the load may have drawn from it
 
     def _truncate_metrics(self) -> None:
-        """Drop metric rows logged after the checkpoint (a killed run may have logged more)."""
-        if not self.metrics_path.exists():
-            return
-        rows = list(csv.DictReader(open(self.metrics_path)))
-        keep = [r for r in rows if int(r["update"]) <= self.update_idx]
-        if len(keep) != len(rows):
-            tmp = self.metrics_path.with_suffix(".csv.tmp")
-            with open(tmp, "w", newline="") as f:
-                w = csv.DictWriter(f, fieldnames=list(rows[0]))
-                w.writeheader()
-                w.writerows(keep)
-            os.replace(tmp, self.metrics_path)
+        """Keep the metric rows of updates up to the current one, once each (:mod:`crl_bench.rl.run_log`)."""
+        keep_rows_through(self.metrics_path, self.update_idx)
 
 
 def _to(obs: dict, device: torch.device) -> dict:
