@@ -1,0 +1,83 @@
+"""The imitation trainer: DAgger aggregates over iterations, BC overfits a tiny set, resume is exact."""
+
+import pytest
+import torch
+from il_fake_corridor import FakeCorridor, PixelMeanEncoder
+
+from crl_bench.checkpoint import load_state
+from crl_bench.il.config import ILConfig
+from crl_bench.il.trainer import ILTrainer, build_policy, env_collector
+
+
+def _cfg(**kw):
+    base = dict(hidden_size=32, visual_size=16, embed_size=8, instruction_size=16, action_embed_size=8,
+                batch_size=2, lr=3e-3, max_episode_steps=12)
+    return ILConfig(**{**base, **kw})
+
+
+def _trainer(cfg, run_dir, distances=(1, 2, 3, 4)):
+    env = FakeCorridor(distances)
+    policy = build_policy(cfg, PixelMeanEncoder.feature_dim, "instruction", vocab_size=8)
+    return ILTrainer(cfg, policy, env_collector(env, PixelMeanEncoder(), list(range(len(distances))),
+                                                cfg.max_episode_steps), run_dir)
+
+
+def test_dagger_schedule_and_aggregation(tmp_path):
+    seen = []
+
+    def collect(policy, beta, rng):
+        seen.append(beta)
+        return _trainer(_cfg(), tmp_path / "x").collect(policy, beta, rng)[:2]
+
+    cfg = _cfg(learner="dagger", iterations=3, epochs=1)
+    tr = ILTrainer(cfg, build_policy(cfg, 2, "instruction", vocab_size=8), collect, tmp_path / "run")
+    logs = tr.train()
+    assert seen == pytest.approx([1.0, 0.75, 0.5625])
+    assert [log["episodes"] for log in logs] == [2, 4, 6]  # each iteration trains on all data so far
+    assert len(tr.episodes) == 6
+    assert (tmp_path / "run" / "policy.safetensors").is_file()
+    assert len((tmp_path / "run" / "metrics.csv").read_text().splitlines()) == 4
+
+
+def test_bc_runs_one_iteration_of_teacher_forcing(tmp_path):
+    tr = _trainer(_cfg(learner="bc", iterations=5, epochs=1), tmp_path)
+    logs = tr.train()
+    assert len(logs) == 1 and logs[0]["beta"] == 1.0
+    for e in tr.episodes:  # teacher forcing: the executed actions are the labels
+        assert torch.equal(e.prev_actions[1:], e.labels[:-1])
+
+
+def test_bc_overfits_a_tiny_set(tmp_path):
+    # the goal distance is only in the instruction: STOP at the right step needs the instruction
+    tr = _trainer(_cfg(learner="bc", epochs=150), tmp_path)
+    logs = tr.train()
+    assert logs[-1]["loss"] < 0.25 * logs[0]["loss"]
+    assert logs[-1]["accuracy"] == 1.0
+
+
+def test_resume_after_a_stop_gives_the_same_weights(tmp_path):
+    cfg = _cfg(learner="dagger", iterations=2, epochs=3)
+    full = _trainer(cfg, tmp_path / "full")
+    full.train()
+    part = _trainer(cfg, tmp_path / "part")
+    assert len(part.train(stop_after=4)) == 4  # stopped in iteration 1, after its first epoch
+    resumed = _trainer(cfg, tmp_path / "part")  # a fresh process: new weights, empty data
+    assert len(resumed.train(resume=True)) == 2
+    assert len(resumed.episodes) == len(full.episodes) == 8
+    a, b = full.policy.state_dict(), resumed.policy.state_dict()
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    final, _ = load_state(tmp_path / "part" / "policy.safetensors")
+    assert all(torch.equal(final["policy"][k], a[k]) for k in a)
+
+
+def test_resume_refuses_another_config(tmp_path):
+    _trainer(_cfg(epochs=1), tmp_path).train()
+    with pytest.raises(ValueError, match="another config"):
+        _trainer(_cfg(epochs=2), tmp_path).train(resume=True)
+
+
+def test_config_validates():
+    with pytest.raises(ValueError, match="learner"):
+        ILConfig(learner="ppo")
+    assert ILConfig(learner="bc", iterations=10).num_iterations == 1
+    assert ILConfig(learner="dagger", iterations=10).num_iterations == 10
