@@ -50,12 +50,25 @@ class PPOConfig:
     """Torch device for learning: cpu, cuda, auto."""
     wandb: bool = False
     """Also log to wandb (offline mode unless WANDB_MODE is set; ``pip install 'crl-bench[wandb]'``)."""
+    worker_restarts: int = 3
+    """Times the env worker processes (CPU backend, num_envs > 1) are replaced after one dies or hangs,
+    episodes in flight ending truncated; the next failure stops the run with EnvWorkerError, its last
+    checkpoint kept (crl_bench/envs/workers.py)."""
+    worker_timeout_s: float = 600.0
+    """Seconds an env worker may take to build its env or answer a reset, step or call (house loads
+    included) before it counts as hung and is replaced."""
 
     def replace(self, **changes):
         """A copy with some fields changed (unknown field names raise)."""
         return dataclasses.replace(self, **changes)
 
     def __post_init__(self):
+        restarts = self.worker_restarts
+        if isinstance(restarts, bool) or not isinstance(restarts, int) or restarts < 0:
+            raise ValueError(f"worker_restarts must be an int >= 0, got {self.worker_restarts!r}")
+        if isinstance(self.worker_timeout_s, bool) or not isinstance(self.worker_timeout_s, (int, float)) \
+                or not self.worker_timeout_s > 0:
+            raise ValueError(f"worker_timeout_s must be a number of seconds > 0, got {self.worker_timeout_s!r}")
         if self.wandb:
             from crl_bench.tracking import check_wandb
 
@@ -138,6 +151,17 @@ class PretrainConfig(PPOConfig):
     CRL-reward columns cost ~0.5 s an update for crl (held-out frames, 4 draws x 64) and ~1 s for
     random (also a pass over the rollout), 0.67x of its 5 representation updates (measured side by
     side, one torch thread); the training itself does not read them."""
+    overlap_representation: bool = True
+    """Run each update's representation step (the method's representation update, then the
+    diagnostics' CRL-reward columns) in a second thread beside the next policy update and
+    collection, so a second CPU core works while the first steps the envs. Exact: neither the
+    policy update nor the collection reads the representation model, the step draws from the
+    method's own generator, and the next rollout's reward waits for it, so ``metrics.csv`` is the
+    same as with False, timing columns aside (tested). Only for methods whose reward is computed per
+    rollout (crl, atc) or without a policy (random), and not under torchrun; checkpoint updates
+    run in sequence. False: in sequence (crl-bench before the change). On the 2-core CPU it gains
+    nothing (BENCHMARKS.md section 12b: the two threads contend for the cores); it can only help
+    where a core is idle."""
     normalize_advantages: bool = False
     """Standardise the advantages of each minibatch. Pretraining: off (every config of the authors'
     code sets ``use_normalized_advantage: False``; the paper is silent): standardising a noisy

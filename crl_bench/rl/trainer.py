@@ -5,7 +5,14 @@ reward, normalised by the running std of the discounted intrinsic return, or the
 compute GAE with bootstrap on truncation; run PPO epochs over minibatches of whole env sequences;
 let the method train its representation on the rollout's frames; log; checkpoint atomically
 every ``checkpoint_every`` updates. ``resume=True`` continues from the last checkpoint with the
-same frame count. The math (GAE, losses, normalisers) lives in :mod:`crl_bench.rl.ppo_math`.
+same frame count; the checkpoint also holds the envs' states and the rollout's carried inputs
+(:mod:`crl_bench.rl.resume`), so a resumed run continues exactly as an uninterrupted one. The
+math (GAE, losses, normalisers) lives in :mod:`crl_bench.rl.ppo_math`.
+
+The work that reads or trains the representation (per-rollout intrinsic rewards, in four parts as
+the rollout fills; the diagnostics' reward columns; the representation update) goes through a
+:class:`~crl_bench.rl.lane.RepresentationLane`: with ``cfg.overlap_representation`` a second
+thread runs it beside the policy update and the next collection, with the same results as inline.
 
 Under ``torchrun`` (:mod:`crl_bench.rl.distributed`) each worker collects from its own envs,
 gradients are averaged over workers (DD-PPO), frames count over all workers, and only rank 0
@@ -14,7 +21,6 @@ writes files.
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 import os
@@ -28,22 +34,19 @@ from tqdm import tqdm
 
 from crl_bench import tracking
 from crl_bench.checkpoint import CheckpointError, load_state, save_state
-from crl_bench.diagnostics import (
-    RolloutDiagnostics,
-    heldout_frames,
-    lpips_diversity,
-    pixel_diversity,
-    reward_profile,
-    simclr_model,
-)
+from crl_bench.diagnostics import RewardColumns, RolloutDiagnostics
 from crl_bench.embodiment import ACTION_NAMES
 from crl_bench.envs.vector import BatchedEnv
+from crl_bench.files import remove_stale_temp_files
 from crl_bench.methods.base import Method
 from crl_bench.models.policy import ActorCritic
 from crl_bench.profiles import PretrainConfig
 from crl_bench.registry import task_info
 from crl_bench.rl import distributed
+from crl_bench.rl.lane import RepresentationLane
 from crl_bench.rl.ppo_math import IntrinsicRewardScaler, ppo_losses
+from crl_bench.rl.resume import restore_rollout, rollout_state
+from crl_bench.rl.run_log import append_row, keep_rows_through
 from crl_bench.rl.storage import RolloutStorage, obs_spec_from_batch
 
 CHECKPOINT = "checkpoint/state.safetensors"
@@ -51,6 +54,8 @@ CHECKPOINT = "checkpoint/state.safetensors"
 RESUME_MUST_MATCH = ("task", "image_size", "num_envs", "rollout_steps", "hidden_size", "encoder", "policy_encoder",
                      "projection_hidden", "rep_batch_size")
 """Config fields a resumed run must share with its checkpoint (another profile's run differs in them)."""
+REWARD_PARTS = 4
+"""A rollout's per-frame intrinsic rewards are computed in this many parts (see ``_reward_part_steps``)."""
 EPISODE_LOG_NAMES = {"episode_len": "length"}
 """``info["episode"]`` keys (ManiSkill's names) logged under another name (``episode_length``)."""
 
@@ -93,7 +98,10 @@ class PPOTrainer:
         self.reward_norm = IntrinsicRewardScaler(self.num_envs, gamma=cfg.gamma,
                                                  stat=getattr(cfg, "reward_norm_stat", "return_std"))
         self.diagnostics = bool(getattr(cfg, "diagnostics", False)) and intrinsic and method is not None
-        self._heldout: torch.Tensor | None = None
+        self.reward_columns = RewardColumns(cfg, method, self.run_dir) if self.diagnostics else None
+        self.lane = RepresentationLane(threaded=False)  # threaded during train() where allowed
+        self._pending = self._bar = None
+        self._update_start = 0.0
         self._last_arrived: torch.Tensor | None = None
         self.generator = torch.Generator().manual_seed(distributed.worker_seed(cfg.seed))
         if policy is not None:
@@ -119,6 +127,8 @@ class PPOTrainer:
             raise ValueError(f"the run directory {self.run_dir} is not writable; give --out a writable directory")
         if resume and (self.run_dir / CHECKPOINT).exists():
             self.load_checkpoint()  # before config.json is written: a foreign checkpoint leaves the directory as it was
+        elif self.dist.is_main:
+            self._truncate_metrics()  # starting at update 0: rows of an earlier start of this run go
         if self.dist.is_main:
             (self.run_dir / "config.json").write_text(json.dumps(asdict(self.cfg), indent=2))
         obs, _ = self.envs.reset(seed=distributed.worker_seed(self.cfg.seed) + 1000 * self.update_idx)
@@ -127,42 +137,92 @@ class PPOTrainer:
         storage = RolloutStorage(self.cfg.rollout_steps, self.num_envs, obs_spec_from_batch(obs),
                                  hidden_size=self.policy.hidden_size if self.policy else 1, device=self.device)
         storage.reset(obs, self.policy.initial_state(self.num_envs) if self.policy else None)
+        self._restore_rollout(storage)
         bar = tqdm(total=self.num_updates, initial=self.update_idx, disable=not progress or not self.dist.is_main,
                    unit="update",
                    desc=f"{self.cfg.method} {self.envs.task}")
         done_updates = 0
-        while self.update_idx < self.num_updates:
-            t0 = time.perf_counter()
-            episodes, reward_mean, timing = self.collect(storage)
-            t1 = time.perf_counter()
-            if self.diagnostics:
-                timing.update(self._reward_diagnostics(storage, reward_mean))
-            logs = self.update_policy(storage) if self.policy is not None else {}
-            if self.method is not None:
-                logs.update(self.method.update(storage.obs["rgb"], storage.dones))
-            self._check_finite(logs)
-            storage.after_update()
-            t2 = time.perf_counter()
-            self.update_idx += 1
-            self.frames += self.frames_per_update
-            row = {"update": self.update_idx, "frames": self.frames, "reward": reward_mean,
-                   "fps": self.frames_per_update / (t2 - t0), "collect_s": t1 - t0, "learn_s": t2 - t1,
-                   **timing, **{f"episode_{k}": v for k, v in episodes.items()}, **logs}
-            self._log(row)
-            bar.update(1)
-            bar.set_postfix({k: f"{row[k]:.3g}" for k in ("fps", "reward", "contrastive_loss",
-                                                             "episode_tiles_visited", "episode_softspl")
-                             if k in row and row[k] == row[k]})
-            if self.update_idx % self.cfg.checkpoint_every == 0 or self.update_idx == self.num_updates:
-                self.save_checkpoint()
-            done_updates += 1
-            if stop_after is not None and done_updates >= stop_after:
-                break
+        self.lane, self._pending, self._bar = RepresentationLane(threaded=self._can_overlap()), None, bar
+        if self.reward_columns is not None:
+            self.reward_columns.prefetch()  # the held-out frames, before the loop
+        try:
+            while self.update_idx < self.num_updates:
+                t0 = self._update_start = time.perf_counter()
+                episodes, reward_mean, timing = self.collect(storage)  # logs the previous update's row
+                t1 = time.perf_counter()
+                logs = self.update_policy(storage) if self.policy is not None else {}
+                self._check_finite(logs, self.update_idx + 1)
+                self.update_idx += 1
+                self.frames += self.frames_per_update
+                row = {"update": self.update_idx, "frames": self.frames, "reward": reward_mean, "fps": 0.0,
+                       "collect_s": t1 - t0, "learn_s": time.perf_counter() - t1,
+                       **timing, **{f"episode_{k}": v for k, v in episodes.items()}, **logs}
+                done_updates += 1
+                frames, self._last_arrived = self._last_arrived, None
+                rgb, dones = storage.obs["rgb"], storage.dones
+                if self.lane.threaded:  # the lane reads them beside the next collection, which refills storage
+                    rgb, dones = rgb.clone(), dones.clone()
+                self._pending = (row, t0, self.lane.submit(self._representation_step, rgb, dones, frames,
+                                                           reward_mean, self.update_idx))
+                storage.after_update()  # (inline, the step has run; threaded, it reads copies)
+                checkpoint = self.update_idx % self.cfg.checkpoint_every == 0 or self.update_idx == self.num_updates
+                stop = stop_after is not None and done_updates >= stop_after
+                if checkpoint or stop or not self.lane.threaded:
+                    self._finish_pending()
+                if checkpoint:
+                    self.save_checkpoint()  # between rollouts: the envs' and the rollout's state go in too
+                if stop:
+                    break
+            self._finish_pending()
+        finally:
+            self.lane.close()
+            self.lane = RepresentationLane(threaded=False)
         bar.close()
         if getattr(self, "_wandb_run", None) is not None:
             self._wandb_run.finish()
             self._wandb_run = None
         return {"updates": self.update_idx, "frames": self.frames, "finished": self.update_idx >= self.num_updates}
+
+    def _can_overlap(self) -> bool:
+        """Whether the representation step may run beside the next policy update and collection
+        (``cfg.overlap_representation``): only where neither reads the representation model, i.e.
+        the method's reward is computed once per rollout after it (crl, atc) or there is no policy
+        (random), and not under torchrun (two threads' collectives could interleave)."""
+        m = self.method
+        return (bool(getattr(self.cfg, "overlap_representation", False)) and m is not None
+                and self.dist.world_size == 1 and (m.reward_per_frame or self.policy is None))
+
+    def _representation_step(self, frames, dones, arrived, reward_mean: float, update: int) -> dict:
+        """The method's representation update on a rollout's frames and the diagnostics' reward
+        columns (computed first, with the representation that made the rollout's reward); returns
+        their log columns with their own timing (``rep_s``)."""
+        t = time.perf_counter()
+        logs = self.reward_columns(arrived, reward_mean, update) if self.reward_columns is not None else {}
+        if self.method is not None:
+            logs.update(self.method.update(frames, dones))
+        logs["rep_s"] = time.perf_counter() - t
+        return logs
+
+    def _finish_pending(self) -> None:
+        """Join the pending representation step, check and log its update's row."""
+        if self._pending is None:
+            return
+        row, t0, future = self._pending
+        self._pending = None
+        t = time.perf_counter()
+        logs = future.result()
+        logs["rep_wait_s"] = time.perf_counter() - t
+        self._check_finite(logs, row["update"])
+        row.update(logs)
+        # the update's time: to the start of the next one where its representation step ran beside it
+        end = self._update_start if self._update_start > t0 else time.perf_counter()
+        row["fps"] = self.frames_per_update / (end - t0)
+        self._log(row)
+        if self._bar is not None:
+            self._bar.update(1)
+            self._bar.set_postfix({k: f"{row[k]:.3g}" for k in ("fps", "reward", "contrastive_loss",
+                                                             "episode_tiles_visited", "episode_softspl")
+                             if k in row and row[k] == row[k]})
 
     # ------------------------------------------------------------------ rollout
     @torch.no_grad()
@@ -178,6 +238,8 @@ class PPOTrainer:
         raw_steps: list[torch.Tensor] = []  # per-step raw intrinsic rewards, scaled after the rollout
         finals: list[tuple[int, torch.Tensor, torch.Tensor]] = []  # (step, done mask, final frames)
         diag = RolloutDiagnostics(ACTION_NAMES) if self.diagnostics else None
+        part_steps = self._reward_part_steps() if per_rollout else 0
+        part_start, parts = 0, []  # per-rollout rewards, computed in parts
         for step in range(self.cfg.rollout_steps):
             obs, state, prev_actions, starts = storage.step_inputs()
             if self.policy is not None:
@@ -217,37 +279,60 @@ class PPOTrainer:
             for k, v in info["episode"].items():
                 if bool(done.any()):  # logged as episode_<name>: episode_length, episode_return, ...
                     finished.setdefault(EPISODE_LOG_NAMES.get(k, k), []).extend(v[done].float().tolist())
-        arrived_all = self._arrived_frames(storage, finals) if per_rollout or diag is not None else None
-        self._last_arrived = arrived_all if diag is not None else None  # read by _reward_diagnostics
+            if per_rollout and (step + 1 - part_start == part_steps or step + 1 == self.cfg.rollout_steps):
+                # the representation lane rewards these steps' frames once the previous update trained it
+                part = (self._arrived_frames(storage, finals, part_start, step + 1),
+                        storage.dones[part_start: step + 1].clone())
+                parts.append(self.lane.submit(self._raw_rewards, *part))
+                part_start = step + 1
+        self._finish_pending()  # the previous update's row (its representation step ran before these rewards)
+        self._last_arrived = self._arrived_frames(storage, finals) if diag is not None else None
+        t_wait = 0.0
         if intrinsic:
-            t = time.perf_counter()
-            raw = (self._rollout_raw_rewards(arrived_all, storage.dones) if per_rollout
-                   else torch.stack(raw_steps))
+            if per_rollout:
+                t = time.perf_counter()
+                done_parts = [p.result() for p in parts]
+                t_wait = time.perf_counter() - t
+                raw = torch.cat([r for r, _ in done_parts])
+                t_reward += sum(seconds for _, seconds in done_parts)  # computing them, wherever it ran
+            else:
+                raw = torch.stack(raw_steps)
             self._write_rewards(storage, raw)
             rewards = raw.mean(dim=1).tolist()
-            t_reward += time.perf_counter() - t
         means = {k: sum(v) / len(v) for k, v in finished.items() if v}
         render = self._render_seconds() - render0
-        out = {"env_s": t_env, "render_s": render, "simulate_s": max(0.0, t_env - render), "reward_s": t_reward}
+        out = {"env_s": t_env, "render_s": render, "simulate_s": max(0.0, t_env - render), "reward_s": t_reward,
+               "reward_wait_s": t_wait}
         if diag is not None:
             out.update(diag.summary())
         return means, sum(rewards) / len(rewards), out
 
-    def _arrived_frames(self, storage: RolloutStorage, finals: list) -> torch.Tensor:
-        """(T, N, H, W, 3): the frame each step arrived at (an episode's final frame where it ended)."""
-        frames = storage.arrived_obs["rgb"].clone()
+    def _arrived_frames(self, storage: RolloutStorage, finals: list, start: int = 0,
+                        stop: int | None = None) -> torch.Tensor:
+        """(stop - start, N, H, W, 3), a copy: the frame each step of ``[start, stop)`` arrived at
+        (an episode's final frame where it ended)."""
+        stop = self.cfg.rollout_steps if stop is None else stop
+        frames = storage.arrived_obs["rgb"][start:stop].clone()
         for step, done, final in finals:
-            frames[step][done.to(frames.device)] = final.to(frames.device)
+            if start <= step < stop:
+                frames[step - start][done.to(frames.device)] = final.to(frames.device)
         return frames
 
+    def _reward_part_steps(self) -> int:
+        """Steps per part of a rollout whose intrinsic rewards are computed together: a quarter of
+        the rollout (so the lane can start on the first parts while the rest is collected), and at
+        most ``4 * rep_batch_size`` frames (memory)."""
+        most = max(1, max(self.num_envs, 4 * self.cfg.rep_batch_size) // self.num_envs)
+        return max(1, min(math.ceil(self.cfg.rollout_steps / REWARD_PARTS), most))
+
     @torch.no_grad()
-    def _rollout_raw_rewards(self, frames: torch.Tensor, dones: torch.Tensor) -> torch.Tensor:
-        """The raw intrinsic rewards (T, N) of a whole rollout's arrived frames, in chunks."""
+    def _raw_rewards(self, frames: torch.Tensor, dones: torch.Tensor) -> tuple[torch.Tensor, float]:
+        """The raw intrinsic rewards (S, N) of S steps' arrived frames (S, N, H, W, 3), and the
+        seconds they took (run on the representation lane)."""
+        t = time.perf_counter()
         steps, n = frames.shape[:2]
-        flat, dones = frames.reshape(steps * n, *frames.shape[2:]), dones.reshape(-1)
-        chunk = max(n, 4 * self.cfg.rep_batch_size)
-        return torch.cat([self.method.intrinsic_reward(flat[i: i + chunk], dones[i: i + chunk]).float().cpu()
-                          for i in range(0, len(flat), chunk)]).reshape(steps, n)
+        raw = self.method.intrinsic_reward(frames.reshape(steps * n, *frames.shape[2:]), dones.reshape(-1))
+        return raw.float().cpu().reshape(steps, n), time.perf_counter() - t
 
     def _write_rewards(self, storage: RolloutStorage, raw: torch.Tensor) -> None:
         """Scale raw intrinsic rewards (T, N) (``cfg.reward_norm``) into ``storage.rewards``; with
@@ -256,32 +341,6 @@ class PPOTrainer:
         if getattr(self.cfg, "reward_shuffle", False):
             r = r.reshape(-1)[torch.randperm(r.numel(), generator=self.generator)].reshape(r.shape)
         storage.rewards[:] = r.to(storage.rewards.device, storage.rewards.dtype).reshape(storage.rewards.shape)
-
-    @torch.no_grad()
-    def _reward_diagnostics(self, storage: RolloutStorage, reward_mean: float) -> dict[str, float]:
-        """CRL-reward and diversity columns of the diagnostics (see :mod:`crl_bench.diagnostics`) on
-        the rollout's arrived frames, which :meth:`collect` keeps for this."""
-        frames, self._last_arrived = self._last_arrived, None
-        out = {"pixel_diversity": pixel_diversity(frames, seed=self.update_idx)}
-        if getattr(self.cfg, "lpips_vgg_weights", None):
-            if getattr(self, "_lpips", None) is None:
-                from crl_bench.lpips import LPIPS
-
-                self._lpips = LPIPS(self.cfg.lpips_vgg_weights, self.cfg.lpips_lin_weights)
-            out["lpips_diversity"] = lpips_diversity(self._lpips, frames, seed=self.update_idx)
-        model = simclr_model(self.method)
-        if model is None:
-            return out
-        if self.method.name == "crl":
-            out["crl_reward_rollout"] = reward_mean  # the reward the policy was paid
-        else:
-            out["crl_reward_rollout"] = reward_profile(model, frames.reshape(-1, *frames.shape[-3:]), draws=1)["mean"]
-        if self._heldout is None:
-            self._heldout = heldout_frames(self.run_dir, self.cfg.image_size)
-        prof = reward_profile(model, self._heldout)
-        out.update(crl_reward_heldout=prof["mean"], crl_reward_aug_std=prof["aug_std"],
-                   crl_reward_frame_std=prof["frame_std"])
-        return out
 
     def _random_actions(self) -> torch.Tensor:
         """Uniform random actions (N,); without STOP where STOP would end an exploration episode
@@ -341,10 +400,10 @@ class PPOTrainer:
         return {k: v / count for k, v in sums.items()}
 
     # ------------------------------------------------------------------ bookkeeping
-    def _check_finite(self, logs: dict) -> None:
+    def _check_finite(self, logs: dict, update: int) -> None:
         for k, v in logs.items():
             if isinstance(v, float) and not math.isfinite(v):
-                raise NonFiniteError(f"{k} is {v} at update {self.update_idx + 1}; {self._last_good()}")
+                raise NonFiniteError(f"{k} is {v} at update {update}; {self._last_good()}")
 
     def _last_good(self) -> str:
         path = self.run_dir / CHECKPOINT
@@ -356,23 +415,7 @@ class PPOTrainer:
             return
         if self.cfg.wandb:
             self._wandb().log(row, step=row["frames"])
-        new = not self.metrics_path.exists()
-        fields = list(row)
-        if not new:
-            with open(self.metrics_path) as f:
-                header = next(csv.reader(f), [])
-            fields = header + [k for k in row if k not in header]
-            if fields != header:  # a new column appeared: rewrite with the wider header
-                rows = list(csv.DictReader(open(self.metrics_path)))
-                with open(self.metrics_path, "w", newline="") as f:
-                    w = csv.DictWriter(f, fieldnames=fields)
-                    w.writeheader()
-                    w.writerows(rows)
-        with open(self.metrics_path, "a", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=fields, restval="")
-            if new:
-                w.writeheader()
-            w.writerow(row)
+        append_row(self.metrics_path, row)
 
     def _wandb(self):
         """The wandb run of the run directory (:mod:`crl_bench.tracking`: offline unless WANDB_MODE
@@ -384,6 +427,11 @@ class PPOTrainer:
     def _state(self) -> dict:
         state = {"reward_norm": self.reward_norm.state_dict(), "generator": self.generator.get_state(),
                  "torch_rng": torch.get_rng_state()}
+        rollout = rollout_state(self.envs, getattr(self, "_storage", None))
+        if rollout is not None:
+            state["rollout"] = rollout
+        if isinstance(getattr(self.method, "generator", None), torch.Generator):
+            state["method_generator"] = self.method.generator.get_state()
         if self.policy is not None:
             state["policy"] = self.policy.state_dict()
             state["policy_opt"] = self.optimizer.state_dict()
@@ -399,16 +447,20 @@ class PPOTrainer:
         if not self.dist.is_main:
             distributed.barrier()
             return path
-        path.parent.mkdir(parents=True, exist_ok=True)
         save_state(path, self._state(), {"update": self.update_idx, "frames": self.frames,
-                                         "config": asdict(self.cfg)})
+                                         "config": asdict(self.cfg)})  # CheckpointWriteError keeps the last good one
         distributed.barrier()
         return path
 
     def load_checkpoint(self) -> None:
         """Restore from the run's checkpoint (names the problem if it is corrupt or foreign)."""
         path = self.run_dir / CHECKPOINT
-        state, meta = load_state(path)
+        remove_stale_temp_files(path)  # a write the kill interrupted
+        try:
+            state, meta = load_state(path)
+        except CheckpointError as e:
+            raise CheckpointError(f"{e}; --resume cannot continue from it: move the run directory {self.run_dir} "
+                                  "away to start the run over, or use a new --out") from None
         saved = meta.get("config", {})
         if saved.get("method") != self.cfg.method:
             raise CheckpointError(f"{path} belongs to method {saved.get('method')!r}, not {self.cfg.method!r}")
@@ -428,27 +480,36 @@ class PPOTrainer:
                 for k, o in self.method.optimizers().items():
                     o.load_state_dict(state["method_opt"][k])
                 self.method.load_extra_state(state.get("method_extra", {}))
+                if "method_generator" in state:
+                    self.method.generator.set_state(state["method_generator"])
         except (KeyError, RuntimeError, ValueError) as e:
             raise CheckpointError(f"{path} does not match this run's models: {e}") from e
         self.reward_norm.load_state_dict(state["reward_norm"])
         self.generator.set_state(state["generator"])
         torch.set_rng_state(state["torch_rng"])
         self.update_idx, self.frames = int(meta["update"]), int(meta["frames"])
-        self._truncate_metrics()
+        self._resume = (state.get("rollout"), state["torch_rng"])
+        if self.dist.is_main:
+            self._truncate_metrics()
+
+    def _restore_rollout(self, storage: RolloutStorage) -> None:
+        """Keep ``storage`` for checkpoints; after :meth:`load_checkpoint`, put the checkpoint's env
+        states and rollout inputs back (:mod:`crl_bench.rl.resume`) and its torch RNG state again."""
+        self._storage = storage
+        saved, rng = getattr(self, "_resume", (None, None))
+        self._resume = (None, None)
+        if saved is not None:
+            try:
+                restore_rollout(self.envs, storage, saved)
+            except (KeyError, ValueError) as e:
+                raise CheckpointError(f"{self.run_dir / CHECKPOINT}: its env state does not fit this run's envs "
+                                      f"({e}); use a new --out") from e
+        if rng is not None:
+            torch.set_rng_state(rng)  # the env resets since the load may have drawn from it
 
     def _truncate_metrics(self) -> None:
-        """Drop metric rows logged after the checkpoint (a killed run may have logged more)."""
-        if not self.metrics_path.exists():
-            return
-        rows = list(csv.DictReader(open(self.metrics_path)))
-        keep = [r for r in rows if int(r["update"]) <= self.update_idx]
-        if len(keep) != len(rows):
-            tmp = self.metrics_path.with_suffix(".csv.tmp")
-            with open(tmp, "w", newline="") as f:
-                w = csv.DictWriter(f, fieldnames=list(rows[0]))
-                w.writeheader()
-                w.writerows(keep)
-            os.replace(tmp, self.metrics_path)
+        """Keep the metric rows of updates up to the current one, once each (:mod:`crl_bench.rl.run_log`)."""
+        keep_rows_through(self.metrics_path, self.update_idx)
 
 
 def _to(obs: dict, device: torch.device) -> dict:
