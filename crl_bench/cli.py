@@ -195,7 +195,7 @@ def evaluate(task: str = "objectnav", agent: Literal["oracle", "random"] = "orac
     return 0
 
 
-def pretrain(profile: Literal["smoke", "small", "paper"] = "small", out: Path | None = None,
+def pretrain(profile: Literal["smoke", "small", "medium", "paper"] = "small", out: Path | None = None,
              resume: bool = False, weights: str | None = None, set: tuple[str, ...] = (),
              config: Annotated[PretrainFlags, tyro.conf.arg(name="")] = PRETRAIN_FLAGS) -> int:
     """Pretrain an encoder by exploration (or load one) and write it in the common checkpoint format.
@@ -203,7 +203,7 @@ def pretrain(profile: Literal["smoke", "small", "paper"] = "small", out: Path | 
     Every field of the profile's ``PretrainConfig`` is a flag (``--method rnd --seed 1 --house-steps
     0``; ``--help`` lists them with their docstrings); unset ones keep the profile's value.
 
-    Args:
+        profile: smoke (seconds), small (a 2-core CPU), medium (small x2 frames), paper (GPUs).
         profile: smoke (seconds), small (a 2-core CPU), paper (GPUs).
         out: run directory (default runs/pretrain/<method>-<profile>-s<seed>).
         resume: continue a killed run from its last checkpoint.

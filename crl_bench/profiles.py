@@ -229,7 +229,12 @@ PROFILES: dict[str, PretrainConfig] = {
     ),
     "paper": PretrainConfig(),
 }
-"""The scale profiles: ``smoke`` (seconds, tests), ``small`` (a 2-core CPU), ``paper`` (GPUs)."""
+PROFILES["medium"] = PROFILES["small"].replace(total_frames=180_224)
+"""``medium``: ``small`` trained twice as long (704 updates; issue 12's fallback when 90k frames shows no
+ordering): about 45 min for crl on the 2-core CPU, two runs at a time; counts and atc take longer."""
+PROFILES = {name: PROFILES[name] for name in ("smoke", "small", "medium", "paper")}
+"""The scale profiles: ``smoke`` (seconds, tests), ``small`` (a 2-core CPU), ``medium`` (``small`` x2
+frames), ``paper`` (GPUs)."""
 
 
 def parse_overrides(config_cls, items) -> dict:
