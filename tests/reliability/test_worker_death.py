@@ -1,10 +1,12 @@
 """An env worker process that dies or hangs (``kill -9`` / ``SIGSTOP`` of one worker of a 2-env
-vector env on the CPU backend): the workers are replaced and the run goes on, or, past
-``worker_restarts``, the run stops with a named error; a hung worker is given up on after
-``worker_timeout_s``, never waited for for ever.
+vector env on the CPU backend): the workers are replaced and the run goes on (pretraining), or,
+past ``worker_restarts``, the run stops with a named error (downstream training, through the CLI); a
+hung worker is given up on after ``worker_timeout_s``, never waited for for ever. The restart step
+itself (every episode in flight truncated with its last observation; a restart noticed by a call
+reported by the next step) is tested on a stand-in pool, without processes.
 
-The kills are real signals to real worker processes, sent from a wrapper around
-``BatchedEnv.step`` at a fixed step so the tests are deterministic.
+The signals are real, to real worker processes, sent from a wrapper around ``BatchedEnv.step`` at
+fixed steps so the tests are deterministic.
 """
 
 from __future__ import annotations
@@ -16,12 +18,11 @@ import time
 
 import gymnasium as gym
 import numpy as np
-import pytest
 import torch
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
 from crl_bench.cli import main
-from crl_bench.envs.vector import BatchedEnv, EnvWorkerError, make_vector_env
+from crl_bench.envs.vector import BatchedEnv
 from crl_bench.envs.workers import WorkersRestarted
 from crl_bench.pretrain import run_pretraining
 from crl_bench.profiles import get_profile
@@ -41,90 +42,63 @@ def gone(pid: int, timeout: float = 30.0) -> bool:
     return False
 
 
-def kill_worker_at(monkeypatch, steps: set[int], worker: int = 1) -> list[dict]:
-    """SIGKILL env worker ``worker`` just before the vector env's steps numbered in ``steps``;
-    returns a list that records each kill (pid, step) and the info of the step that followed."""
-    kills: list[dict] = []
+def signal_worker_at(monkeypatch, plan: dict[int, signal.Signals], worker: int = 1) -> list[dict]:
+    """Send env worker ``worker`` the signal ``plan[k]`` just before the vector env's k-th step;
+    returns a list that records each (pid, step, signal) and the step's truncation and info."""
+    sent: list[dict] = []
     real_step = BatchedEnv.step
     count = {"n": 0}
 
     def step(self, actions):
         count["n"] += 1
-        if count["n"] in steps:
+        if count["n"] in plan:
             pid = self._vec.pids()[worker]
-            os.kill(pid, signal.SIGKILL)
-            assert gone(pid)
-            kills.append({"pid": pid, "step": count["n"]})
+            os.kill(pid, plan[count["n"]])
+            if plan[count["n"]] == signal.SIGKILL:
+                assert gone(pid)
+            sent.append({"pid": pid, "step": count["n"], "signal": plan[count["n"]]})
         out = real_step(self, actions)
-        if kills and kills[-1]["step"] == count["n"]:
-            kills[-1]["info"] = out[4]
-            kills[-1]["truncated"] = out[3]
+        if sent and sent[-1]["step"] == count["n"]:
+            sent[-1].update(info=out[4], truncated=out[3])
         return out
 
     monkeypatch.setattr(BatchedEnv, "step", step)
-    return kills
+    return sent
 
 
 def test_a_killed_worker_is_replaced_and_pretraining_finishes(tmp_path, monkeypatch, capsys):
     cfg = get_profile("smoke", method="crl", num_envs=2, total_frames=96, checkpoint_every=1)  # 3 updates
-    kills = kill_worker_at(monkeypatch, {20})  # in the second rollout
+    sent = signal_worker_at(monkeypatch, {20: signal.SIGKILL})  # in the second rollout
     summary = run_pretraining(cfg, tmp_path, progress=False)
-    assert len(kills) == 1
+    assert len(sent) == 1
     assert summary["finished"] and summary["frames"] == cfg.total_frames
-    info = kills[0]["info"]
-    assert info["workers_restarted"].all() and kills[0]["truncated"].all()  # the episodes in flight ended truncated
+    assert sent[0]["info"]["workers_restarted"].all() and sent[0]["truncated"].all()  # episodes in flight truncated
     rows = list(csv.DictReader(open(tmp_path / "metrics.csv")))
     assert [int(r["update"]) for r in rows] == [1, 2, 3] and int(rows[-1]["frames"]) == cfg.total_frames
     err = capsys.readouterr().err
-    assert f"env worker 1 (pid {kills[0]['pid']}) was killed by signal SIGKILL during a step" in err
+    assert f"env worker 1 (pid {sent[0]['pid']}) was killed by signal SIGKILL during a step" in err
     assert "restarting the 2 env workers (restart 1 of at most 3)" in err
     assert (tmp_path / "encoder" / "manifest.json").exists()
 
 
-def test_worker_deaths_past_the_bound_stop_downstream_training_with_a_named_error(tmp_path, monkeypatch, capsys):
-    kills = kill_worker_at(monkeypatch, {5, 10}, worker=0)  # the second death is one more than allowed
+def test_a_hung_worker_times_out_and_failures_past_the_bound_stop_downstream_training(tmp_path, monkeypatch, capsys):
+    # step 5: worker 0 stops answering (SIGSTOP): replaced after worker_timeout_s=10; step 10: killed, one
+    # failure more than worker_restarts=1 allows: a named error, exit 1, no traceback, nothing left running
+    sent = signal_worker_at(monkeypatch, {5: signal.SIGSTOP, 10: signal.SIGKILL}, worker=0)
+    t0 = time.monotonic()
     rc = main(["run", "--method", "scratch", "--task", "pointnav", "--profile", "smoke", "--out", str(tmp_path),
-               "--downstream.num-envs", "2", "--downstream.worker-restarts", "1"])
-    err = capsys.readouterr().err
+               "--downstream.num-envs", "2", "--downstream.worker-restarts", "1",
+               "--downstream.worker-timeout-s", "10"])
+    err = " ".join(capsys.readouterr().err.split())
     assert rc == 1, err
-    assert len(kills) == 2
-    assert f"env worker 0 (pid {kills[1]['pid']}) was killed by signal SIGKILL" in err
-    assert "already restarted 1 time(s), the most worker_restarts=1 allows, so the run stops" in err
+    assert [s["step"] for s in sent] == [5, 10] and time.monotonic() - t0 >= 10
+    assert sent[0]["info"]["workers_restarted"].all() and sent[0]["truncated"].all()
+    assert gone(sent[0]["pid"], 5)  # the stopped worker was killed, not waited for
+    assert "the env workers did not answer a step within worker_timeout_s=10 s; restarting the 2 env workers" in err
+    assert (f"env worker 0 (pid {sent[1]['pid']}) was killed by signal SIGKILL during a step; the env workers were "
+            "already restarted 1 time(s), the most worker_restarts=1 allows, so the run stops") in err
     assert "--downstream.worker-restarts N" in err and "Traceback" not in err
     assert not (tmp_path / "cells" / "scratch" / "pointnav" / "seed0" / "cell.json").exists()
-
-
-def test_a_hung_worker_is_given_up_on_after_the_timeout_and_replaced():
-    envs = make_vector_env("explore", 2, backend="cpu", split="val", image_size=32, max_episode_steps=50,
-                           worker_restarts=1, worker_timeout_s=10)
-    try:
-        envs.reset(seed=0)
-        for _ in range(3):
-            last, *_ = envs.step(torch.tensor([1, 2]))
-        first = envs._vec.pids()
-        os.kill(first[1], signal.SIGSTOP)  # alive but silent
-        t0 = time.monotonic()
-        obs, reward, term, trunc, info = envs.step(torch.tensor([1, 1]))
-        assert time.monotonic() - t0 >= 10
-        assert trunc.all() and not term.any() and info["done_mask"].all() and info["workers_restarted"].all()
-        assert torch.equal(info["final_obs"]["rgb"], last["rgb"])  # the episodes' last observations
-        assert (reward == 0).all()
-        assert envs.worker_restarts == 1 and gone(first[1], 5) and not set(envs._vec.pids()) & set(first)
-        _, _, _, trunc, info = envs.step(torch.tensor([1, 1]))  # the fresh workers step on
-        assert not trunc.any() and "workers_restarted" not in info
-
-        # one failure more than worker_restarts=1: a named error at once, not a hang
-        second = envs._vec.pids()
-        os.kill(second[0], signal.SIGKILL)
-        assert gone(second[0])
-        t0 = time.monotonic()
-        with pytest.raises(EnvWorkerError, match=r"env worker 0 \(pid \d+\) was killed by signal SIGKILL during a step"
-                           r"; the env workers were already restarted 1 time\(s\)"):
-            envs.step(torch.tensor([1, 1]))
-        assert time.monotonic() - t0 < 60
-        assert gone(second[1], 5)  # the other worker was killed too: nothing is left running
-    finally:
-        envs.close()
 
 
 # ------------------------------------------------------------------ the restart step, without processes
