@@ -4,7 +4,7 @@ A run directory holds ``config.json``, ``metrics.csv`` (one row per update: fram
 reward, losses, tiles explored per finished episode, ...), ``checkpoint/state.safetensors``
 (atomic, every ``checkpoint_every`` updates; ``--resume`` continues from it) and, when the run
 finishes, ``encoder/encoder.safetensors`` + ``encoder/manifest.json`` (the common format every
-downstream task loads).
+downstream task loads). ``--resume`` of a run that finished with the same config leaves it as it is.
 """
 
 from __future__ import annotations
@@ -50,6 +50,9 @@ def run_pretraining(cfg: PretrainConfig, out: Path, resume: bool = False, weight
     if cls.kind == "weights":
         method = cls(cfg, device, weights=weights)
         return _export(method, cfg, out, frames=0)
+    done = _finished(cfg, out) if resume else None
+    if done is not None:  # resuming a run that finished: its encoder stays as it is
+        return done
     method = cls(cfg, device)
     task = getattr(cls, "task", cfg.task)
     split = "train" if cls.kind == "downstream" else cfg.split
@@ -81,6 +84,22 @@ def run_pretraining(cfg: PretrainConfig, out: Path, resume: bool = False, weight
         distributed.barrier()
         summary.setdefault("encoder_dir", str(out / "encoder"))
     return summary
+
+
+def _finished(cfg: PretrainConfig, out: Path) -> dict | None:
+    """The summary of a run of ``cfg`` in ``out`` that finished (its encoder exported whole), else None."""
+    import json
+    from dataclasses import asdict
+
+    if not (out / "encoder" / "manifest.json").is_file():
+        return None
+    try:
+        _, manifest = load_encoder(out / "encoder")
+    except CheckpointError:  # an export the kill interrupted (or damaged): export it again
+        return None
+    if manifest.get("config") != json.loads(json.dumps(asdict(cfg), default=str)):
+        return None
+    return {"frames": manifest["frames_seen"], "finished": True, "encoder_dir": str(out / "encoder")}
 
 
 def _export(method, cfg: PretrainConfig, out: Path, frames: int) -> dict:

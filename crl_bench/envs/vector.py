@@ -298,7 +298,10 @@ class BatchedEnv(gym.vector.VectorEnv):
         try:
             envs = (list(self._vec.call("get_resume_state")) if self._kind == "gymnasium"
                     else [self._vec.unwrapped.get_resume_state()])
-        except (AttributeError, WorkersRestarted):
+        except AttributeError:
+            return None
+        except WorkersRestarted as r:  # the next step reports it
+            self._restarted = r
             return None
         return {"envs": envs, "returns": self._returns.cpu().clone(), "lengths": self._lengths.cpu().clone(),
                 "since_rotation": self._since_rotation, "kind": self._kind, "num_envs": self.num_envs}
@@ -309,14 +312,23 @@ class BatchedEnv(gym.vector.VectorEnv):
         if state.get("kind") != self._kind or int(state.get("num_envs", -1)) != self.num_envs:
             raise ValueError(f"the saved env state is of {state.get('num_envs')} {state.get('kind')} env(s), these are "
                              f"{self.num_envs} {self._kind} env(s)")
+        restarts = getattr(self._vec, "restarts", 0)
         if self._kind == "gymnasium":
-            self._vec.set_attr("pending_resume_state", list(state["envs"]))
-            obs, info = self._vec.reset(options={"resume": True})
+            try:
+                self._vec.set_attr("pending_resume_state", list(state["envs"]))
+            except WorkersRestarted as r:  # fresh workers, not the saved state: the next step reports it
+                self._restarted = r
+                return _obs_to_torch(r.obs)
+            obs, info = self._vec.reset(options={"resume": True})  # a failure here: a fresh (reseeded) reset
             obs = _obs_to_torch(obs)
         else:
             self._vec.unwrapped.pending_resume_state = state["envs"][0]
             obs, info = self._vec.reset(options={"resume": True})
             obs = _clone(obs)
+        if self._kind == "gymnasium" and getattr(self._vec, "restarts", 0) != restarts:  # fresh workers, reset
+            self._last = (obs, _batched_info(info, self.num_envs, self.device))
+            self._restarted = WorkersRestarted("the env workers were replaced while resuming", obs, info)
+            return obs  # not the saved state: the next step reports the restart
         self._returns.copy_(torch.as_tensor(state["returns"]).to(self._returns))
         self._lengths.copy_(torch.as_tensor(state["lengths"]).to(self._lengths))
         self._since_rotation = int(state["since_rotation"])

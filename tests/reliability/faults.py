@@ -55,13 +55,21 @@ def tail(log: Path, n: int = 3000) -> str:
 
 def run_cli(args: list[str], log: Path, timeout: float = 900) -> None:
     """Run ``crl-bench ARGS`` to its end; fails the test unless it exits 0."""
-    p = start(args, log)
-    try:
-        rc = p.wait(timeout)
-    except subprocess.TimeoutExpired:
-        kill_session(p.pid)
-        raise AssertionError(f"crl-bench {' '.join(args)} ran over {timeout} s\n{tail(log)}") from None
-    assert rc == 0, f"crl-bench {' '.join(args)} exited {rc}\n{tail(log)}"
+    run_clis([(args, log)], timeout)
+
+
+def run_clis(commands: list[tuple[list[str], Path]], timeout: float = 900) -> None:
+    """Run several ``crl-bench`` commands ``(args, log)`` side by side to their ends; each must exit 0."""
+    procs = [(start(args, log), args, log) for args, log in commands]
+    end = time.monotonic() + timeout
+    for p, args, log in procs:
+        try:
+            rc = p.wait(max(1.0, end - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            for q, _, _ in procs:
+                kill_session(q.pid)
+            raise AssertionError(f"crl-bench {' '.join(args)} ran over {timeout} s\n{tail(log)}") from None
+        assert rc == 0, f"crl-bench {' '.join(args)} exited {rc}\n{tail(log)}"
 
 
 def session_pids(sid: int) -> list[int]:

@@ -24,13 +24,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from faults import SMOKE_PRETRAIN, SMOKE_RUN, compare, early, kill_trial, run_cli
+
+from reliability.faults import SMOKE_PRETRAIN, SMOKE_RUN, compare, early, kill_trial
 
 KINDS = ("pretrain", "cell", "sweep")
 
 
 def prepare(kind: str, ref: Path, tmp: Path) -> tuple[list[str], Path, Path]:
     """(command, run directory, its uninterrupted reference) of a trial of ``kind`` in ``tmp``."""
+    tmp.mkdir(parents=True, exist_ok=True)
     if kind == "pretrain":
         out = tmp / "pretrain"
         return SMOKE_PRETRAIN + ["--out", str(out)], out, ref / "pretrain" / "crl-smoke"
@@ -52,9 +54,8 @@ def assert_nothing_lost(c, out: Path, ref: Path) -> None:
         assert last(out / m.relative_to(ref)) == last(m)
 
 
-def test_two_uninterrupted_runs_are_byte_identical(smoke_reference, tmp_path):
-    out = tmp_path / "run"
-    run_cli(SMOKE_RUN + ["--out", str(out)], tmp_path / "run.log")
+def test_two_uninterrupted_runs_are_byte_identical(smoke_runs):
+    smoke_reference, out = smoke_runs
     c = compare(out, smoke_reference)
     assert_nothing_lost(c, out, smoke_reference)
     assert not c.differ, f"two runs with one seed differ in {c.differ}"

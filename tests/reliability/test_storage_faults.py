@@ -134,7 +134,8 @@ def _foreign_metrics(out: Path) -> None:
 
 SWEEP = ["run", "--method", "crl", "--task", "objectnav", "--profile", "smoke", "--seeds", "3"]
 CASES = [  # (name, damage, command, the file the error must name, what it must say)
-    ("truncated pretraining checkpoint", lambda o: _truncate(o / PRETRAIN / "checkpoint" / "state.safetensors"),
+    ("truncated pretraining checkpoint", lambda o: (_truncate(o / PRETRAIN / "checkpoint" / "state.safetensors"),
+                                                    shutil.rmtree(o / PRETRAIN / "encoder")),  # killed before export
      ["pretrain", "--method", "crl", "--profile", "smoke", "--resume"], PRETRAIN / "checkpoint" / "state.safetensors",
      "corrupt safetensors file"),
     ("truncated encoder manifest", lambda o: (_truncate(o / PRETRAIN / "encoder" / "manifest.json"),

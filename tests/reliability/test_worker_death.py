@@ -67,14 +67,14 @@ def signal_worker_at(monkeypatch, plan: dict[int, signal.Signals], worker: int =
 
 
 def test_a_killed_worker_is_replaced_and_pretraining_finishes(tmp_path, monkeypatch, capsys):
-    cfg = get_profile("smoke", method="crl", num_envs=2, total_frames=96, checkpoint_every=1)  # 3 updates
+    cfg = get_profile("smoke", method="crl", num_envs=2, checkpoint_every=1)  # 2 updates of 16 steps
     sent = signal_worker_at(monkeypatch, {20: signal.SIGKILL})  # in the second rollout
     summary = run_pretraining(cfg, tmp_path, progress=False)
     assert len(sent) == 1
     assert summary["finished"] and summary["frames"] == cfg.total_frames
     assert sent[0]["info"]["workers_restarted"].all() and sent[0]["truncated"].all()  # episodes in flight truncated
     rows = list(csv.DictReader(open(tmp_path / "metrics.csv")))
-    assert [int(r["update"]) for r in rows] == [1, 2, 3] and int(rows[-1]["frames"]) == cfg.total_frames
+    assert [int(r["update"]) for r in rows] == [1, 2] and int(rows[-1]["frames"]) == cfg.total_frames
     err = capsys.readouterr().err
     assert f"env worker 1 (pid {sent[0]['pid']}) was killed by signal SIGKILL during a step" in err
     assert "restarting the 2 env workers (restart 1 of at most 3)" in err
