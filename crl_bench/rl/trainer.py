@@ -4,9 +4,9 @@ One update: collect ``rollout_steps`` steps from every env (the reward is the me
 reward, normalised by the running std of the discounted intrinsic return, or the task's reward);
 compute GAE with bootstrap on truncation; run PPO epochs over minibatches of whole env sequences;
 let the method train its representation on the rollout's frames; log; checkpoint atomically
-every ``checkpoint_every`` updates. ``resume=True`` continues from the last checkpoint with the
-same frame count; the checkpoint also holds the envs' states and the rollout's carried inputs
-(:mod:`crl_bench.rl.resume`), so a resumed run continues exactly as an uninterrupted one. The
+every ``checkpoint_every`` updates (:mod:`crl_bench.rl.checkpointing`). ``resume=True`` continues
+from the last checkpoint with the same frame count; the checkpoint also holds the envs' states and
+the rollout's carried inputs (:mod:`crl_bench.rl.resume`), so a resumed run continues exactly as an uninterrupted one. The
 math (GAE, losses, normalisers) lives in :mod:`crl_bench.rl.ppo_math`.
 
 The work that reads or trains the representation (per-rollout intrinsic rewards, in four parts as
@@ -33,27 +33,20 @@ from torch import nn
 from tqdm import tqdm
 
 from crl_bench import tracking
-from crl_bench.checkpoint import CheckpointError, load_state, save_state
 from crl_bench.diagnostics import RewardColumns, RolloutDiagnostics
 from crl_bench.embodiment import ACTION_NAMES
 from crl_bench.envs.vector import BatchedEnv
-from crl_bench.files import remove_stale_temp_files
 from crl_bench.methods.base import Method
 from crl_bench.models.policy import ActorCritic
 from crl_bench.profiles import PretrainConfig
 from crl_bench.registry import task_info
 from crl_bench.rl import distributed
+from crl_bench.rl.checkpointing import CHECKPOINT, TrainerCheckpoints
 from crl_bench.rl.lane import RepresentationLane
 from crl_bench.rl.ppo_math import IntrinsicRewardScaler, ppo_losses
-from crl_bench.rl.resume import restore_rollout, rollout_state
-from crl_bench.rl.run_log import append_row, keep_rows_through
+from crl_bench.rl.run_log import append_row
 from crl_bench.rl.storage import RolloutStorage, obs_spec_from_batch
 
-CHECKPOINT = "checkpoint/state.safetensors"
-
-RESUME_MUST_MATCH = ("task", "image_size", "num_envs", "rollout_steps", "hidden_size", "encoder", "policy_encoder",
-                     "projection_hidden", "rep_batch_size")
-"""Config fields a resumed run must share with its checkpoint (another profile's run differs in them)."""
 REWARD_PARTS = 4
 """A rollout's per-frame intrinsic rewards are computed in this many parts (see ``_reward_part_steps``)."""
 EPISODE_LOG_NAMES = {"episode_len": "length"}
@@ -71,7 +64,7 @@ def resolve_device(name: str) -> torch.device:
     return torch.device(name)
 
 
-class PPOTrainer:
+class PPOTrainer(TrainerCheckpoints):
     """Trains ``policy`` on ``envs`` with PPO; ``method`` supplies intrinsic rewards (or None).
 
     Args:
@@ -405,11 +398,6 @@ class PPOTrainer:
             if isinstance(v, float) and not math.isfinite(v):
                 raise NonFiniteError(f"{k} is {v} at update {update}; {self._last_good()}")
 
-    def _last_good(self) -> str:
-        path = self.run_dir / CHECKPOINT
-        return (f"the last good checkpoint ({path}) is kept; resume with --resume" if path.exists()
-                else "no checkpoint was written yet")
-
     def _log(self, row: dict) -> None:
         if not self.dist.is_main:
             return
@@ -424,92 +412,6 @@ class PPOTrainer:
             self._wandb_run = tracking.init_run(self.run_dir, asdict(self.cfg))
         return self._wandb_run
 
-    def _state(self) -> dict:
-        state = {"reward_norm": self.reward_norm.state_dict(), "generator": self.generator.get_state(),
-                 "torch_rng": torch.get_rng_state()}
-        rollout = rollout_state(self.envs, getattr(self, "_storage", None))
-        if rollout is not None:
-            state["rollout"] = rollout
-        if isinstance(getattr(self.method, "generator", None), torch.Generator):
-            state["method_generator"] = self.method.generator.get_state()
-        if self.policy is not None:
-            state["policy"] = self.policy.state_dict()
-            state["policy_opt"] = self.optimizer.state_dict()
-        if self.method is not None:
-            state["method"] = {k: m.state_dict() for k, m in self.method.modules().items()}
-            state["method_opt"] = {k: o.state_dict() for k, o in self.method.optimizers().items()}
-            state["method_extra"] = self.method.extra_state()
-        return state
-
-    def save_checkpoint(self) -> Path:
-        """Atomically write everything needed to resume (rank 0 only; the others wait for it)."""
-        path = self.run_dir / CHECKPOINT
-        if not self.dist.is_main:
-            distributed.barrier()
-            return path
-        save_state(path, self._state(), {"update": self.update_idx, "frames": self.frames,
-                                         "config": asdict(self.cfg)})  # CheckpointWriteError keeps the last good one
-        distributed.barrier()
-        return path
-
-    def load_checkpoint(self) -> None:
-        """Restore from the run's checkpoint (names the problem if it is corrupt or foreign)."""
-        path = self.run_dir / CHECKPOINT
-        remove_stale_temp_files(path)  # a write the kill interrupted
-        try:
-            state, meta = load_state(path)
-        except CheckpointError as e:
-            raise CheckpointError(f"{e}; --resume cannot continue from it: move the run directory {self.run_dir} "
-                                  "away to start the run over, or use a new --out") from None
-        saved = meta.get("config", {})
-        if saved.get("method") != self.cfg.method:
-            raise CheckpointError(f"{path} belongs to method {saved.get('method')!r}, not {self.cfg.method!r}")
-        differ = [k for k in RESUME_MUST_MATCH if k in saved and saved[k] != getattr(self.cfg, k, saved[k])]
-        if differ:
-            was = ", ".join(f"{k}={saved[k]!r}" for k in differ)
-            now = ", ".join(f"{k}={getattr(self.cfg, k)!r}" for k in differ)
-            raise CheckpointError(f"{path} was made with other settings ({was}; this run: {now}): another profile's "
-                                  "run; resume it with its own profile or use a new --out")
-        try:
-            if self.policy is not None:
-                self.policy.load_state_dict(state["policy"])
-                self.optimizer.load_state_dict(state["policy_opt"])
-            if self.method is not None:
-                for k, m in self.method.modules().items():
-                    m.load_state_dict(state["method"][k])
-                for k, o in self.method.optimizers().items():
-                    o.load_state_dict(state["method_opt"][k])
-                self.method.load_extra_state(state.get("method_extra", {}))
-                if "method_generator" in state:
-                    self.method.generator.set_state(state["method_generator"])
-        except (KeyError, RuntimeError, ValueError) as e:
-            raise CheckpointError(f"{path} does not match this run's models: {e}") from e
-        self.reward_norm.load_state_dict(state["reward_norm"])
-        self.generator.set_state(state["generator"])
-        torch.set_rng_state(state["torch_rng"])
-        self.update_idx, self.frames = int(meta["update"]), int(meta["frames"])
-        self._resume = (state.get("rollout"), state["torch_rng"])
-        if self.dist.is_main:
-            self._truncate_metrics()
-
-    def _restore_rollout(self, storage: RolloutStorage) -> None:
-        """Keep ``storage`` for checkpoints; after :meth:`load_checkpoint`, put the checkpoint's env
-        states and rollout inputs back (:mod:`crl_bench.rl.resume`) and its torch RNG state again."""
-        self._storage = storage
-        saved, rng = getattr(self, "_resume", (None, None))
-        self._resume = (None, None)
-        if saved is not None:
-            try:
-                restore_rollout(self.envs, storage, saved)
-            except (KeyError, ValueError) as e:
-                raise CheckpointError(f"{self.run_dir / CHECKPOINT}: its env state does not fit this run's envs "
-                                      f"({e}); use a new --out") from e
-        if rng is not None:
-            torch.set_rng_state(rng)  # the env resets since the load may have drawn from it
-
-    def _truncate_metrics(self) -> None:
-        """Keep the metric rows of updates up to the current one, once each (:mod:`crl_bench.rl.run_log`)."""
-        keep_rows_through(self.metrics_path, self.update_idx)
 
 
 def _to(obs: dict, device: torch.device) -> dict:
