@@ -6,8 +6,8 @@ compute GAE with bootstrap on truncation; run PPO epochs over minibatches of who
 let the method train its representation on the rollout's frames; log; checkpoint atomically
 every ``checkpoint_every`` updates (:mod:`crl_bench.rl.checkpointing`). ``resume=True`` continues
 from the last checkpoint with the same frame count; the checkpoint also holds the envs' states and
-the rollout's carried inputs (:mod:`crl_bench.rl.resume`), so a resumed run continues exactly as an uninterrupted one. The
-math (GAE, losses, normalisers) lives in :mod:`crl_bench.rl.ppo_math`.
+the rollout's carried inputs (:mod:`crl_bench.rl.resume`), so a resumed run continues exactly as
+an uninterrupted one. The math (GAE, losses, normalisers) lives in :mod:`crl_bench.rl.ppo_math`.
 
 The work that reads or trains the representation (per-rollout intrinsic rewards, in four parts as
 the rollout fills; the diagnostics' reward columns; the representation update) goes through a
