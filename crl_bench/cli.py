@@ -12,7 +12,7 @@ import tyro
 from crl_bench.config_flags import bool_flags, expand_bool_flags, flags_class, set_fields
 from crl_bench.files import NamedError
 from crl_bench.leaderboard.commands import leaderboard
-from crl_bench.profiles import DownstreamConfig, PretrainConfig
+from crl_bench.profiles import DownstreamConfig, ILConfig, PretrainConfig
 
 PretrainFlags = flags_class(PretrainConfig)
 """Every :class:`PretrainConfig` field as a ``crl-bench pretrain`` flag (unset: the profile's value)."""
@@ -21,7 +21,9 @@ GridPretrainFlags = flags_class(PretrainConfig, exclude=("method", "seed"))
 """The pretraining fields ``crl-bench run`` takes as ``--pretrain.FIELD`` (method, seed: the grid's)."""
 GridDownstreamFlags = flags_class(DownstreamConfig, exclude=("method", "task", "seed"))
 """The downstream fields ``crl-bench run`` takes as ``--downstream.FIELD`` (method, task, seed: the grid's)."""
-GRID_PRETRAIN_FLAGS, GRID_DOWNSTREAM_FLAGS = GridPretrainFlags(), GridDownstreamFlags()
+GridILFlags = flags_class(ILConfig, exclude=("learner", "task", "seed"))
+"""The imitation fields ``crl-bench run`` takes as ``--il.FIELD`` (learner, task, seed: the grid's)."""
+GRID_PRETRAIN_FLAGS, GRID_DOWNSTREAM_FLAGS, GRID_IL_FLAGS = GridPretrainFlags(), GridDownstreamFlags(), GridILFlags()
 BOOL_FLAGS = {"pretrain": bool_flags(PretrainFlags),
               "run": bool_flags(GridPretrainFlags, "pretrain") | bool_flags(GridDownstreamFlags, "downstream")}
 """Per subcommand, its optional bool config flags (given as switches: ``--wandb``, ``--no-wandb``)."""
@@ -255,8 +257,10 @@ def run(method: list[str] = ["crl"], task: list[str] = ["objectnav"],  # noqa: B
         encoder: Path | None = None, out: Path = Path("runs/run"), no_freeze: bool = False,
         weights: str | None = None, image_size: int | None = None, pretrain_seeds: int = 1,
         probe_data: Path | None = None, video: int = 0, wandb: bool = False,
+        learner: list[Literal["rl", "bc", "dagger"]] = ["rl"],  # noqa: B006
         pretrain_config: Annotated[GridPretrainFlags, tyro.conf.arg(name="pretrain")] = GRID_PRETRAIN_FLAGS,
         downstream_config: Annotated[GridDownstreamFlags, tyro.conf.arg(name="downstream")] = GRID_DOWNSTREAM_FLAGS,
+        il_config: Annotated[GridILFlags, tyro.conf.arg(name="il")] = GRID_IL_FLAGS,
         ) -> int:
     """Pretrain (or reuse) encoders, train frozen-encoder agents over seeds, print the paper's table.
 
@@ -264,9 +268,22 @@ def run(method: list[str] = ["crl"], task: list[str] = ["objectnav"],  # noqa: B
     on: one probe cell per *pretraining* seed (``--pretrain-seeds``; ``--seeds`` counts downstream
     seeds and does not apply), plus a random-init floor, into ``probe_results.{md,csv,json}``.
 
+    With ``--learner bc`` and/or ``dagger`` (the paper's Table 2) the agents are VLN-CE's Seq2Seq
+    trained by imitation of the oracle on frozen features, on instructionnav (alias instruction),
+    objectnav or imagenav: cells ``cells/<method>/<task>-<learner>/seed<k>/`` (resumed when killed,
+    skipped when finished), evaluated on val_seen and val_unseen (instructionnav; else the downstream
+    eval split), the table in ``il_results.{md,csv,json}``. Controls, as methods: ``random-init``
+    (a frozen fresh encoder), ``blind`` (visual features zeroed), ``random-agent`` (random actions,
+    ``cells/random-agent/<task>/seed<k>/``); every trained instructionnav cell but blind is also
+    evaluated with shuffled instructions (each episode gets another's), the row ``<method> (shuffled)``.
+    ``crl-bench run --method crl random random-init blind random-agent --task instruction --learner bc dagger``.
+
     Args:
-        method: pretraining methods (crl, random, counts, rnd, atc, imagenet, pointnav), scratch, or all.
-        task: imagenav, objectnav, pointnav, explore, probe, or all (the four downstream tasks).
+        method: pretraining methods (crl, random, counts, rnd, atc, imagenet, pointnav), scratch, or all;
+            with an imitation learner also random-init, blind, random-agent (all: not the controls, nor scratch).
+        task: imagenav, objectnav, pointnav, explore, probe, or all (the four downstream tasks; with
+            --learner bc/dagger: instructionnav, objectnav, imagenav); instructionnav (alias instruction)
+            needs --learner bc or dagger.
         profile: smoke, small (a 2-core CPU), paper (GPUs).
         seeds: downstream seeds per cell (default: the profile's); the encoder is pretraining seed 0's.
         encoder: any encoder checkpoint directory in the common format (with a single method).
@@ -285,6 +302,8 @@ def run(method: list[str] = ["crl"], task: list[str] = ["objectnav"],  # noqa: B
             set; ``pip install 'crl-bench[wandb]'``); ``--resume``d directories continue their wandb run.
         pretrain_config: any pretraining config field, ``--pretrain.FIELD`` (``--help`` lists them).
         downstream_config: any downstream config field, ``--downstream.FIELD`` (``--help`` lists them).
+        learner: rl (PPO, the default), bc (behaviour cloning), dagger; one or more.
+        il_config: any imitation config field, ``--il.FIELD`` (``--help`` lists them).
     """
     from crl_bench.harness.run import run as run_grid
     from crl_bench.rl.distributed import context
@@ -292,19 +311,21 @@ def run(method: list[str] = ["crl"], task: list[str] = ["objectnav"],  # noqa: B
     table = run_grid(method, task, profile, seeds, encoder, out, freeze=not no_freeze, weights=weights,
                      image_size=image_size, pretrain_seeds=pretrain_seeds, probe_data=probe_data, videos=video,
                      wandb=wandb, pretrain_overrides=set_fields(pretrain_config),
-                     downstream_overrides=set_fields(downstream_config))
+                     downstream_overrides=set_fields(downstream_config), learners=tuple(learner),
+                     il_overrides=set_fields(il_config))
     if context().is_main:  # under torchrun, rank 0 reports
         print(table)
-        wrote = (["results.md", "results.csv", "results.json", "training_curves.png"]
-                 if any(t != "probe" for t in task) else []) + (["probe_results.{md,csv,json}"] if "probe" in task
-                                                                 else [])
+        wrote = ((["results.md", "results.csv", "results.json", "training_curves.png"]
+                  if "rl" in learner and any(t != "probe" for t in task) else [])
+                 + (["il_results.{md,csv,json}"] if set(learner) - {"rl"} and any(t != "probe" for t in task) else [])
+                 + (["probe_results.{md,csv,json}"] if "probe" in task else []))
         print(f"\nwrote {', '.join(str(out / w) for w in wrote)}")
     return 0
 
 
 def table(runs: list[Path], out: Path | None = None, bootstrap: int = 1000) -> int:
     """Aggregate the cells of any runs into the paper's Table 1 (Markdown and CSV) and, when there
-    are probe cells, the probe table (Table 3).
+    are imitation cells, Table 2 (``il_results.*``), and when there are probe cells, the probe table (Table 3).
 
     Args:
         runs: run directories (searched for finished cells).
@@ -315,9 +336,16 @@ def table(runs: list[Path], out: Path | None = None, bootstrap: int = 1000) -> i
     """
     from crl_bench.harness.tables import bootstrap_gaps, csv_table, find_cells, markdown_table, write_tables
 
-    cells, probes = find_cells(runs), find_cells(runs, probe=True)
-    if not cells and not probes:
-        raise ValueError(f"no finished downstream or probe cells under {', '.join(map(str, runs))}")
+    cells, probes, il_cells = find_cells(runs), find_cells(runs, probe=True), find_cells(runs, il=True)
+    if not cells and not probes and not il_cells:
+        raise ValueError(f"no finished downstream, imitation or probe cells under {', '.join(map(str, runs))}")
+    if il_cells:
+        from crl_bench.harness.il_tables import il_markdown, write_il_tables
+
+        print(il_markdown(il_cells))
+        print()
+        if out is not None:
+            write_il_tables(il_cells, out)
     if cells:
         gaps = bootstrap_gaps(cells, n_boot=bootstrap)
         print(markdown_table(cells, gaps))

@@ -10,6 +10,8 @@ import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from crl_bench.il.config import ILConfig
+
 
 @dataclass(frozen=True)
 class PPOConfig:
@@ -363,4 +365,44 @@ def get_downstream_profile(name: str, task: str, **overrides) -> DownstreamConfi
     cfg = DOWNSTREAM_PROFILES[name].replace(task=task)
     if name == "paper":
         cfg = cfg.replace(**TASK_OVERRIDES.get(task, {}))
+    return cfg.replace(**overrides)
+
+
+IL_PROFILES: dict[str, ILConfig] = {
+    "smoke": ILConfig(
+        image_size=64, hidden_size=32, visual_size=32, embed_size=16, instruction_size=32, action_embed_size=8,
+        goal_embed_size=8, epochs=1, batch_size=2, iterations=2, episodes_per_iteration=2, max_episode_steps=12,
+        eval_episodes=2, seeds=1,
+    ),
+    "small": ILConfig(
+        image_size=64, hidden_size=256, epochs=4, batch_size=5, iterations=3, episodes_per_iteration=100,
+        max_episode_steps=150, eval_episodes=25, seeds=3,
+    ),
+    "paper": ILConfig(),
+}
+"""Imitation-learning scale profiles (``crl-bench run --learner bc|dagger``). ``small``: a BC cell
+walks 100 of the 1000 ``train`` episodes with the oracle (VLN-CE: all), trains VLN-CE's 4 epochs
+of minibatch 5 at its learning rate, and evaluates 25 episodes of each split with at most 150
+steps (InstructionNav's reference walks are at most 96 positions), twice with the shuffled
+control; DAgger's cell: 3 iterations of 60 episodes each (:data:`IL_LEARNER_OVERRIDES`; VLN-CE: 10
+of 5000). Collection costs ~0.1 s a step on the loaded 2-core CPU (rendering, the frozen encoder,
+a house load per episode), an epoch ~0.2 s per episode (issue 15's report has the cell times);
+``paper`` is VLN-CE's settings (:class:`crl_bench.il.config.ILConfig`'s defaults)."""
+IL_LEARNER_OVERRIDES: dict[str, dict[str, dict]] = {
+    "small": {"dagger": {"episodes_per_iteration": 60}},
+}
+"""Per profile and learner, the fields that differ from the profile (DAgger's cell collects every
+iteration, so fewer episodes per iteration keep it within 20 minutes on the 2-core CPU)."""
+
+
+def get_il_profile(name: str, task: str, learner: str = "bc", **overrides) -> ILConfig:
+    """The imitation profile ``name`` for ``task`` and ``learner`` with field overrides. ObjectNav and
+    ImageNav are evaluated on the episodes of the downstream profile of the same name (its
+    ``eval_split``, :func:`crl_bench.harness.imitation.eval_splits`, and ``eval_max_distance``)."""
+    if name not in IL_PROFILES:
+        raise ValueError(f"unknown profile {name!r}; valid profiles: {', '.join(IL_PROFILES)}")
+    cfg = IL_PROFILES[name].replace(task=task, learner=learner,
+                                    **IL_LEARNER_OVERRIDES.get(name, {}).get(learner, {}))
+    if task != "instructionnav":
+        cfg = cfg.replace(eval_max_distance=DOWNSTREAM_PROFILES[name].eval_max_distance)
     return cfg.replace(**overrides)

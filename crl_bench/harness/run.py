@@ -33,6 +33,12 @@ def run_tasks() -> tuple[str, ...]:
     return downstream_tasks() + (PROBE_TASK,)
 
 
+LEARNERS = ("rl", "bc", "dagger")
+"""What ``--learner`` takes: ``rl`` (PPO, the downstream cells), or an imitation learner."""
+TASK_ALIASES = {"instruction": "instructionnav"}
+"""Short task names ``--task`` also takes."""
+
+
 def expand(names: list[str], valid: tuple[str, ...], what: str, all_means: tuple[str, ...] | None = None) -> list[str]:
     """``all`` -> every valid name (or ``all_means``); otherwise check each name (ValueError naming the valid ones)."""
     if names == ["all"] or names == "all":
@@ -69,12 +75,39 @@ def resolve_encoder(method: str, profile: str, out: Path, encoder: Path | None, 
     return run_dir / "encoder"
 
 
+def split_tasks(tasks: list[str], learners: list[str]) -> tuple[list[str], list[str], bool]:
+    """(RL tasks, imitation tasks, whether to probe) of ``--task`` and ``--learner`` (aliases
+    resolved; ``all``: each learner's tasks); named errors for a task a learner cannot train."""
+    from crl_bench.il.config import IL_TASKS
+
+    for learner in learners:
+        if learner not in LEARNERS:
+            raise ValueError(f"unknown learner {learner!r}; valid learners: {', '.join(LEARNERS)}")
+    il = [learner for learner in learners if learner != "rl"]
+    if tasks == ["all"] or tasks == "all":
+        return (list(downstream_tasks()) if "rl" in learners else []), (list(IL_TASKS) if il else []), False
+    names = [TASK_ALIASES.get(t, t) for t in tasks]
+    expand([n for n in names if n not in IL_TASKS], run_tasks(), "task")
+    probing = PROBE_TASK in names
+    names = [n for n in names if n != PROBE_TASK]
+    if "rl" in learners:
+        for n in names:
+            if n not in downstream_tasks():
+                raise ValueError(f"the {n} task is learnt by imitation (its instruction goal has no RL agent): "
+                                 "use --learner bc or --learner dagger")
+    for n in names if il else ():
+        if n not in IL_TASKS:
+            raise ValueError(f"--learner {il[0]} trains on {', '.join(IL_TASKS)}, not {n}: use --learner rl there")
+    return (names if "rl" in learners else []), (names if il else []), probing
+
+
 def run(methods: list[str], tasks: list[str], profile: str = "small", seeds: int | None = None,
         encoder: Path | None = None, out: Path = Path("runs/run"), freeze: bool = True,
         weights: str | None = None, progress: bool = True, image_size: int | None = None,
         pretrain_seeds: int = 1, probe_data: Path | None = None, random_init_seeds: int = 3, videos: int = 0,
         n_boot: int = 1000, wandb: bool = False, pretrain_overrides: dict | None = None,
-        downstream_overrides: dict | None = None) -> str:
+        downstream_overrides: dict | None = None, learners: tuple[str, ...] = ("rl",),
+        il_overrides: dict | None = None) -> str:
     """Run the grid of (method, task, seed) cells, skipping finished ones; return the Markdown table(s).
 
     ``pretrain_seeds``, ``probe_data`` (default ``<out>/probe_data``, built at the encoders' input
@@ -83,14 +116,27 @@ def run(methods: list[str], tasks: list[str], profile: str = "small", seeds: int
     downstream cell evaluated now (:func:`crl_bench.harness.downstream.run_cell`). ``wandb``: log
     pretraining and every cell's training to wandb (offline by default; one wandb run per directory).
     ``pretrain_overrides`` / ``downstream_overrides``: config fields set for every pretraining run /
-    downstream cell (``crl-bench run --pretrain.FIELD`` / ``--downstream.FIELD``).
+    downstream cell (``crl-bench run --pretrain.FIELD`` / ``--downstream.FIELD``). ``learners``:
+    ``rl`` (the downstream PPO cells) and/or ``bc``, ``dagger`` (imitation cells of InstructionNav,
+    ObjectNav, ImageNav: :func:`run_imitation`, their table ``il_results.*``); ``il_overrides``:
+    imitation config fields (``--il.FIELD``).
     """
-    methods = expand(methods, DOWNSTREAM_METHODS, "method")
-    tasks = expand(tasks, run_tasks(), "task", all_means=downstream_tasks())
+    from crl_bench.harness.imitation import IL_CONTROLS
+
+    learners = list(learners)
+    every = methods == ["all"] or methods == "all"
+    methods = expand(methods, DOWNSTREAM_METHODS + IL_CONTROLS, "method", all_means=DOWNSTREAM_METHODS)
+    downstream, il_tasks, probing = split_tasks(tasks, learners)
+    if downstream or probing:
+        controls = [m for m in methods if m in IL_CONTROLS]
+        if controls:
+            raise ValueError(f"{', '.join(controls)}: imitation-learning controls; run them with --learner bc or "
+                             "dagger on instructionnav, objectnav or imagenav")
+    if il_tasks and "scratch" in methods and not every:
+        raise ValueError("scratch trains its encoder end to end, which the imitation learners (frozen, cached "
+                         "features) do not: use --method random-init for a frozen untrained encoder")
     out = Path(out)
-    downstream = [t for t in tasks if t != PROBE_TASK]
-    probing = PROBE_TASK in tasks
-    if encoder is not None and len(methods) != 1:
+    if encoder is not None and len([m for m in methods if m not in IL_CONTROLS]) != 1:
         raise ValueError("--encoder gives one encoder: run it with a single --method")
     if probing:
         if pretrain_seeds < 1:
@@ -103,6 +149,8 @@ def run(methods: list[str], tasks: list[str], profile: str = "small", seeds: int
         if methods == ["scratch"]:
             raise ValueError("scratch has no pretrained encoder to probe; name a pretraining method")
     for method in methods:
+        if method in IL_CONTROLS:
+            continue
         if downstream:
             enc_dir = resolve_encoder(method, profile, out, encoder, weights, progress, wandb=wandb,
                                       overrides=pretrain_overrides)
@@ -121,6 +169,10 @@ def run(methods: list[str], tasks: list[str], profile: str = "small", seeds: int
         if distributed.context().is_main:
             write_tables(cells, out)
         tables.append(markdown_table(cells))
+    if il_tasks:
+        tables.append(run_imitation([m for m in methods if m != "scratch"], il_tasks,
+                                    [learner for learner in learners if learner != "rl"], profile, seeds, encoder,
+                                    out, weights, progress, image_size, wandb, pretrain_overrides, il_overrides))
     if probing:
         tables.append(run_probes([m for m in methods if m != "scratch"], profile, out, encoder, weights, progress,
                                  pretrain_seeds, probe_data, random_init_seeds, n_boot, wandb, pretrain_overrides))
@@ -173,3 +225,33 @@ def run_probes(methods: list[str], profile: str, out: Path, encoder: Path | None
     if not distributed.context().is_main:
         return ""
     return write_probe_table(cells, out, n_boot=n_boot)["markdown"]
+
+
+def run_imitation(methods: list[str], tasks: list[str], learners: list[str], profile: str, seeds: int | None,
+                  encoder: Path | None, out: Path, weights: str | None, progress: bool, image_size: int | None,
+                  wandb: bool = False, pretrain_overrides: dict | None = None,
+                  il_overrides: dict | None = None) -> str:
+    """The imitation cells of every (method, task, learner, seed) (:mod:`crl_bench.harness.imitation`;
+    ``random-agent``: one cell per (task, seed)), skipping finished ones; writes ``il_results.*``
+    and returns its Markdown."""
+    from crl_bench.harness.il_tables import il_markdown, write_il_tables
+    from crl_bench.harness.imitation import IL_CONTROLS, RANDOM_AGENT, cell_dir_of, run_il_cell
+    from crl_bench.profiles import get_il_profile
+
+    overrides = {**(il_overrides or {}), **({"image_size": image_size} if image_size is not None else {})}
+    architecture = get_profile(profile).encoder
+    wanted = set()
+    for method in methods:
+        enc_dir = None if method in IL_CONTROLS else resolve_encoder(
+            method, profile, out, encoder, weights, progress, wandb=wandb, overrides=pretrain_overrides)
+        for task in tasks:
+            for learner in learners[:1] if method == RANDOM_AGENT else learners:
+                cfg = get_il_profile(profile, task, learner, **overrides)
+                for seed in range(seeds if seeds is not None else cfg.seeds):
+                    cell_dir = cell_dir_of(out, method, task, learner, seed)
+                    run_il_cell(cfg.replace(seed=seed), method, enc_dir, cell_dir, architecture, progress)
+                    wanted.add(cell_dir.resolve())
+    cells = [c for c in find_cells([out / "cells"], il=True) if Path(c["_dir"]).resolve() in wanted]
+    if distributed.context().is_main:
+        write_il_tables(cells, out)
+    return il_markdown(cells)

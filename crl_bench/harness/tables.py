@@ -44,19 +44,21 @@ def curve_key(task: str, default_key: str) -> str:
     return f"episode_{info.metrics[0]}" if info is not None and not info.has_goal else default_key
 
 
-def aggregate(cells: list[dict]) -> dict[str, dict[str, float]]:
-    """Mean and standard error over seeds of each metric the cells report: ``{metric: {mean, se, n}}``."""
+def aggregate(cells: list[dict], keys: tuple[str, ...] = METRIC_KEYS + COVERAGE_KEYS) -> dict[str, dict[str, float]]:
+    """Mean and standard error over seeds of each metric of ``keys`` the cells all report:
+    ``{metric: {mean, se, n}}``."""
     out = {}
-    for m in METRIC_KEYS + COVERAGE_KEYS:
+    for m in keys:
         if not cells or any(m not in c for c in cells):
             continue
         out[m] = mean_se([c[m] for c in cells])
     return out
 
 
-def find_cells(run_dirs: list[Path], probe: bool = False) -> list[dict]:
-    """Every finished downstream cell (``cell.json``) under the given directories; ``probe``: the
-    probe cells (task ``probe``, :mod:`crl_bench.probes.cells`) instead."""
+def find_cells(run_dirs: list[Path], probe: bool = False, il: bool = False) -> list[dict]:
+    """Every finished downstream RL cell (``cell.json``) under the given directories; ``probe``: the
+    probe cells (task ``probe``, :mod:`crl_bench.probes.cells`) instead; ``il``: the imitation cells
+    (those with a ``learner``, :mod:`crl_bench.harness.imitation`) instead."""
     cells = []
     for d in run_dirs:
         d = Path(d)
@@ -64,7 +66,8 @@ def find_cells(run_dirs: list[Path], probe: bool = False) -> list[dict]:
             raise FileNotFoundError(f"{d} does not exist")
         for path in sorted(d.rglob("cell.json")):
             data = load_json(path, redo_fix(path.parent))
-            if {"method", "task", "seed"} <= set(data) and (data["task"] == PROBE_TASK) == probe:
+            if ({"method", "task", "seed"} <= set(data) and (data["task"] == PROBE_TASK) == probe
+                    and ("learner" in data) == il):
                 cells.append({**data, "_dir": str(path.parent)})
     return cells
 

@@ -2,7 +2,13 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
+
+IL_TASKS = ("instructionnav", "objectnav", "imagenav")
+"""Tasks the imitation learners train on (their goal is fixed per episode: :data:`IL_GOAL_KEYS`)."""
+IL_LEARNERS = ("bc", "dagger")
+"""The imitation learners."""
 
 
 @dataclass
@@ -20,7 +26,9 @@ class ILConfig:
     beta_base: float = 0.75
     """DAgger's p: iteration i executes the oracle's action with probability ``beta_base ** i`` (VLN-CE)."""
     episodes_per_iteration: int | None = None
-    """Training episodes collected per iteration (None: the whole fixed ``train`` set; VLN-CE 5000)."""
+    """Training episodes collected per iteration (None: the whole fixed ``train`` set; VLN-CE 5000).
+    Iteration ``i`` walks a draw of that many distinct ``train`` episodes seeded by ``(seed, i)``
+    (:func:`crl_bench.il.trainer.env_collector`), so DAgger's iterations see different episodes."""
     epochs: int = 4
     """Passes over the aggregated data per iteration (VLN-CE: 4)."""
     batch_size: int = 5
@@ -30,9 +38,16 @@ class ILConfig:
     inflection_weight: float = 3.2
     """Loss weight of the steps where the expert's action changes (VLN-CE: 3.2; 1 disables it)."""
     max_episode_steps: int = 500
-    """Most steps of a collected episode (VLN-CE: 500)."""
+    """Most steps of a collected episode and of an evaluated one (VLN-CE: 500)."""
     image_size: int = 64
-    """Side of the rendered RGB view (must match the encoder's input size)."""
+    """Side of the rendered RGB view of collection and evaluation (must match the encoder's input size)."""
+    eval_episodes: int | None = None
+    """Evaluate on the first N eligible fixed episodes of each evaluation split (None: all)."""
+    eval_max_distance: float | None = None
+    """Only evaluate fixed episodes whose start geodesic distance is at most this (None: all; ObjectNav
+    and ImageNav take their downstream profile's: :func:`crl_bench.profiles.get_il_profile`)."""
+    seeds: int = 3
+    """Seeds (independently trained policies) per (method, task, learner) cell of ``crl-bench run``."""
     hidden_size: int = 512
     """Recurrent policy's state size (VLN-CE Seq2Seq: 512)."""
     rnn_type: str = "gru"
@@ -47,19 +62,27 @@ class ILConfig:
     """Previous-action embedding size (VLN-CE: 32)."""
     goal_embed_size: int = 32
     """ObjectNav category embedding size (habitat-baselines: 32)."""
-    device: str = "cpu"
-    """Torch device of training and collection."""
 
     def __post_init__(self) -> None:
-        if self.learner not in ("bc", "dagger"):
+        if self.learner not in IL_LEARNERS:
             raise ValueError(f"learner must be 'bc' or 'dagger', got {self.learner!r}")
         if self.rnn_type not in ("gru", "lstm"):
             raise ValueError(f"rnn_type must be 'gru' or 'lstm', got {self.rnn_type!r}")
         if not 0.0 <= self.beta_base <= 1.0:
             raise ValueError(f"beta_base must be in [0, 1], got {self.beta_base}")
-        for name in ("iterations", "epochs", "batch_size", "max_episode_steps"):
+        if self.task not in IL_TASKS:
+            raise ValueError(f"task must be one of {', '.join(IL_TASKS)} for imitation learning, got {self.task!r}")
+        if self.episodes_per_iteration is not None and self.episodes_per_iteration < 1:
+            raise ValueError(f"episodes_per_iteration must be >= 1 or None, got {self.episodes_per_iteration}")
+        if self.eval_episodes is not None and self.eval_episodes < 1:
+            raise ValueError(f"eval_episodes must be >= 1 or None, got {self.eval_episodes}")
+        for name in ("iterations", "epochs", "batch_size", "max_episode_steps", "image_size", "seeds"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+
+    def replace(self, **changes) -> ILConfig:
+        """A copy with ``changes`` (validated again)."""
+        return dataclasses.replace(self, **changes)
 
     @property
     def num_iterations(self) -> int:

@@ -45,14 +45,20 @@ def build_policy(cfg: ILConfig, feature_dim: int, goal: str | None, vocab_size: 
                          goal_embed_size=cfg.goal_embed_size)
 
 
-def env_collector(env, encoder, episode_indices: list[int], max_steps: int, seed: int = 0) -> Collector:
-    """A collector walking ``episode_indices`` of a single-env task (:func:`collect_episode`)."""
+def env_collector(env, encoder, episode_indices: list[int], max_steps: int, seed: int = 0,
+                  per_iteration: int | None = None) -> Collector:
+    """A collector walking ``episode_indices`` of a single-env task (:func:`collect_episode`), or
+    with ``per_iteration``, a draw of that many of them (distinct, from the iteration's ``rng``
+    before its coin flips, walked in index order so consecutive episodes share houses)."""
     encoder.eval()
 
     def collect(policy: Seq2SeqPolicy, beta: float, rng: np.random.Generator) -> list[Episode]:
+        todo = list(episode_indices)
+        if per_iteration is not None and per_iteration < len(todo):
+            todo = sorted(int(k) for k in rng.choice(todo, per_iteration, replace=False))
         policy.eval()
         try:
-            return [collect_episode(env, k, encoder, policy, beta, rng, max_steps, seed) for k in episode_indices]
+            return [collect_episode(env, k, encoder, policy, beta, rng, max_steps, seed) for k in todo]
         finally:
             policy.train()
 

@@ -1,0 +1,228 @@
+"""Imitation-learning cells of ``crl-bench run --learner bc|dagger`` (the paper's Table 2).
+
+A cell is ``(method, task, learner, seed)``; its directory ``cells/<method>/<task>-<learner>/seed<k>/``
+holds the :class:`~crl_bench.il.trainer.ILTrainer`'s run (``checkpoint/``, ``metrics.csv``: a killed
+cell resumes exactly), ``policy.safetensors``, ``episodes_<split>.jsonl`` per evaluation split
+(:func:`eval_splits`) and ``cell.json`` (its metrics per split; a cell with one is finished and
+skipped). The frozen encoder is any method's checkpoint, or one of the controls:
+
+- ``random-init``: a frozen freshly initialised encoder of the pretraining profile's architecture
+  (seeded by the cell's seed), as the probes' floor;
+- ``blind``: the policy trained and evaluated with its visual features zeroed (does vision matter?);
+- ``random-agent``: no training, uniform random actions (``cells/random-agent/<task>/seed<k>/``,
+  learner ``none``).
+
+Every trained InstructionNav cell (``blind`` aside) is also evaluated with *shuffled* instructions
+(does the wording matter?): the evaluated episode at position ``j`` of a split gets the instruction
+of the one at ``(j + n // 2) % n`` (deterministic; never its own when ``n >= 2``), logged in
+``episodes_<split>-shuffled.jsonl`` and reported as the row ``<method> (shuffled)``.
+"""
+
+from __future__ import annotations
+
+import gc
+import json
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn as nn
+
+from crl_bench.checkpoint import CheckpointError, load_encoder, load_state
+from crl_bench.files import atomic_write_bytes, load_json
+from crl_bench.il.config import ILConfig
+
+__all__ = ["RANDOM_INIT", "BLIND", "RANDOM_AGENT", "IL_CONTROLS", "SHUFFLED", "ZeroEncoder",
+           "ShuffledInstructionAgent", "eval_splits", "eval_indices", "cell_dir_of", "run_il_cell"]
+
+RANDOM_INIT = "random-init"
+"""Control row: a frozen freshly initialised encoder."""
+BLIND = "blind"
+"""Control row: visual features zeroed."""
+RANDOM_AGENT = "random-agent"
+"""Control row: uniform random actions, no training."""
+IL_CONTROLS = (RANDOM_INIT, BLIND, RANDOM_AGENT)
+"""The methods only the imitation learners take."""
+SHUFFLED = "shuffled"
+"""Suffix of the shuffled-instruction evaluation (``episodes_<split>-shuffled.jsonl``, ``cell.json``'s key)."""
+NO_LEARNER = "none"
+"""The learner of a ``random-agent`` cell."""
+
+
+class ZeroEncoder(nn.Module):
+    """The ``blind`` control's encoder: features of ``feature_dim`` zeros, whatever the image."""
+
+    def __init__(self, feature_dim: int):
+        super().__init__()
+        self.feature_dim = int(feature_dim)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return x.new_zeros(x.shape[0], self.feature_dim)
+
+
+class ShuffledInstructionAgent:
+    """Wraps an instruction agent: episode ``j`` of the evaluation order is acted on with
+    ``donors[j]`` ((token ids, length)) in place of its own instruction."""
+
+    def __init__(self, agent, donors: list[tuple[np.ndarray, int]]):
+        self.agent, self.donors, self.episode = agent, donors, -1
+
+    def reset(self) -> None:
+        """Start the next episode of the evaluation order."""
+        self.episode += 1
+        self.agent.reset()
+
+    def act(self, observations: dict) -> int:
+        """The wrapped agent's action on the observations with the donor's instruction."""
+        ids, n = self.donors[self.episode]
+        return self.agent.act({**observations, "instruction": ids, "instruction_length": np.array([n])})
+
+
+def eval_splits(task: str) -> tuple[str, ...]:
+    """The evaluation splits of an imitation cell: InstructionNav's ``val_seen`` and ``val_unseen``,
+    else the downstream cells' ``eval_split`` (``test``)."""
+    from crl_bench.profiles import DownstreamConfig
+
+    return ("val_seen", "val_unseen") if task == "instructionnav" else (DownstreamConfig.eval_split,)
+
+
+def eval_indices(cfg: ILConfig, split: str) -> list[int]:
+    """The fixed episodes of ``split`` a cell evaluates (``cfg.eval_max_distance``, ``cfg.eval_episodes``)."""
+    from crl_bench.envs.episodes import load_episodes
+
+    eps = load_episodes(cfg.task, split)
+    idx = [i for i, e in enumerate(eps)
+           if cfg.eval_max_distance is None or e.start_geodesic_distance <= cfg.eval_max_distance]
+    return idx if cfg.eval_episodes is None else idx[: cfg.eval_episodes]
+
+
+def shuffled_donors(split: str, indices: list[int]) -> list[tuple[np.ndarray, int]]:
+    """The instruction each evaluated episode gets in the shuffled control (module docstring)."""
+    from crl_bench.envs.episodes import load_episodes
+    from crl_bench.envs.instructionnav import MAX_INSTRUCTION_TOKENS, load_vocabulary
+
+    if len(indices) < 2:
+        raise ValueError("the shuffled-instruction control needs at least 2 evaluation episodes per split")
+    eps, vocab, n = load_episodes("instructionnav", split), load_vocabulary(), len(indices)
+    return [vocab.encode(eps[indices[(j + n // 2) % n]].goal["instruction"], MAX_INSTRUCTION_TOKENS)
+            for j in range(n)]
+
+
+def cell_dir_of(out: Path, method: str, task: str, learner: str, seed: int) -> Path:
+    """``<out>/cells/<method>/<task>-<learner>/seed<k>`` (``random-agent``: ``<task>``)."""
+    leaf = task if method == RANDOM_AGENT else f"{task}-{learner}"
+    return Path(out) / "cells" / method / leaf / f"seed{seed}"
+
+
+def cell_encoder(method: str, encoder_dir: Path | None, architecture: str, image_size: int, seed: int):
+    """(frozen encoder, description) of a cell: the checkpoint, or a control's (module docstring)."""
+    from crl_bench.models.encoders import make_encoder
+    from crl_bench.probes.run import random_init_encoder
+
+    if method == RANDOM_INIT:
+        return random_init_encoder(architecture, image_size, seed), f"{architecture} random init, seed {seed}"
+    if method == BLIND:
+        return ZeroEncoder(make_encoder(architecture, image_size).feature_dim), f"zeros ({architecture} size)"
+    encoder, manifest = load_encoder(encoder_dir)
+    if manifest["input_size"] != image_size:
+        raise CheckpointError(f"encoder {encoder_dir} was trained on {manifest['input_size']}px images but the "
+                              f"imitation cells run at {image_size}px: pretrain with the same profile or pass "
+                              "--image-size")
+    for p in encoder.parameters():
+        p.requires_grad_(False)
+    return encoder.eval(), str(encoder_dir)
+
+
+def _evaluate(cfg: ILConfig, agent, split: str, indices: list[int], progress: bool, path: Path) -> dict:
+    from crl_bench.harness.evaluate import evaluate, make_eval_env, summarize, write_records
+
+    env = make_eval_env(cfg.task, split, image_size=cfg.image_size, max_episode_steps=cfg.max_episode_steps)
+    try:
+        records = evaluate(env, agent, indices, seed=cfg.seed, progress=progress)
+    finally:
+        env.close()
+    write_records(records, path)
+    return {"episodes": len(records), **summarize(records)}
+
+
+def _train(cfg: ILConfig, policy, encoder, cell_dir: Path) -> None:
+    from crl_bench.harness.evaluate import make_eval_env
+    from crl_bench.il.trainer import ILTrainer, env_collector
+
+    env = make_eval_env(cfg.task, "train", image_size=cfg.image_size, max_episode_steps=cfg.max_episode_steps)
+    freeze = gc.get_freeze_count() == 0  # house loads gc.collect(): keep the models out of it (as evaluate)
+    if freeze:
+        gc.freeze()
+    try:
+        collect = env_collector(env, encoder, list(range(len(env.unwrapped.fixed_episodes))), cfg.max_episode_steps,
+                                cfg.seed, cfg.episodes_per_iteration)
+        ILTrainer(cfg, policy, collect, cell_dir).train(resume=True)
+    finally:
+        if freeze:
+            gc.unfreeze()
+        env.close()
+
+
+def run_il_cell(cfg: ILConfig, method: str, encoder_dir: Path | None, cell_dir: Path, architecture: str,
+                progress: bool = True) -> dict:
+    """Train (resuming if interrupted) and evaluate one imitation cell; returns its ``cell.json``.
+
+    Args:
+        cfg: the cell's settings (task, learner, seed included).
+        method: the encoder's method, or a control of :data:`IL_CONTROLS`.
+        encoder_dir: the encoder checkpoint (None for the controls).
+        cell_dir: the cell's directory (:func:`cell_dir_of`).
+        architecture: the controls' encoder architecture (the pretraining profile's).
+        progress: progress bars.
+    """
+    from crl_bench.harness.evaluate import RandomAgent, redo_fix
+    from crl_bench.il.agent import Seq2SeqAgent
+    from crl_bench.il.trainer import build_policy
+    from crl_bench.pretrain import set_learner_threads
+    from crl_bench.registry import task_class
+
+    cell_dir = Path(cell_dir)
+    done = cell_dir / "cell.json"
+    if done.exists():
+        return load_json(done, redo_fix(cell_dir))
+    start = time.perf_counter()
+    set_learner_threads()
+    cell_dir.mkdir(parents=True, exist_ok=True)
+    splits, shuffled, source = {}, {}, None
+    learner = NO_LEARNER if method == RANDOM_AGENT else cfg.learner
+    if method == RANDOM_AGENT:
+        for split in eval_splits(cfg.task):
+            splits[split] = _evaluate(cfg, RandomAgent(seed=cfg.seed), split, eval_indices(cfg, split), progress,
+                                      cell_dir / f"episodes_{split}.jsonl")
+    else:
+        encoder, source = cell_encoder(method, encoder_dir, architecture, cfg.image_size, cfg.seed)
+        goal = task_class(cfg.task).GOAL_KEY
+        vocab = 0
+        if goal == "instruction":
+            from crl_bench.envs.instructionnav import load_vocabulary
+
+            vocab = len(load_vocabulary())
+        policy = build_policy(cfg, encoder.feature_dim, goal, vocab_size=vocab)
+        policy_path = cell_dir / "policy.safetensors"
+        if not policy_path.is_file():
+            _train(cfg, policy, encoder, cell_dir)
+        else:
+            try:
+                policy.load_state_dict(load_state(policy_path)[0]["policy"])
+            except (CheckpointError, KeyError, RuntimeError) as e:
+                raise CheckpointError(f"{policy_path} is not this cell's policy ({e}); {redo_fix(cell_dir)}") from None
+        for split in eval_splits(cfg.task):
+            idx = eval_indices(cfg, split)
+            splits[split] = _evaluate(cfg, Seq2SeqAgent(policy, encoder), split, idx, progress,
+                                      cell_dir / f"episodes_{split}.jsonl")
+            if goal == "instruction" and method != BLIND:
+                agent = ShuffledInstructionAgent(Seq2SeqAgent(policy, encoder), shuffled_donors(split, idx))
+                shuffled[split] = _evaluate(cfg, agent, split, idx, progress,
+                                            cell_dir / f"episodes_{split}-{SHUFFLED}.jsonl")
+    results = {"method": method, "task": cfg.task, "learner": learner, "seed": cfg.seed, "encoder": source,
+               "splits": splits, **({SHUFFLED: shuffled} if shuffled else {}),
+               "config": asdict(cfg), "wall_s": round(time.perf_counter() - start, 1)}
+    atomic_write_bytes(done, json.dumps(results, indent=2).encode())
+    return results

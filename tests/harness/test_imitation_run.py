@@ -1,0 +1,120 @@
+"""`crl-bench run --learner bc` end to end at smoke scale through the CLI: the Table 2 layout with
+val_seen/val_unseen columns and its controls, finished cells skipped, the task alias and the
+named errors of tasks a learner cannot train."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from crl_bench.checkpoint import save_encoder
+from crl_bench.cli import main
+from crl_bench.harness.imitation import ShuffledInstructionAgent, ZeroEncoder, shuffled_donors
+from crl_bench.harness.run import split_tasks
+from crl_bench.models.encoders import make_encoder
+from crl_bench.profiles import get_il_profile
+
+
+@pytest.fixture(scope="module")
+def il_sweep(tmp_path_factory):
+    root = tmp_path_factory.mktemp("il")
+    save_encoder(root / "enc", make_encoder("small_cnn", 64), {"method": "crl"})
+    out = root / "run"
+    argv = ["run", "--method", "crl", "blind", "random-agent", "--task", "instruction", "--learner", "bc",
+            "--profile", "smoke", "--encoder", str(root / "enc"), "--out", str(out)]
+    assert main(argv) == 0
+    return out, argv
+
+
+def test_cli_sweep_writes_table_2(il_sweep, capsys):
+    out, _ = il_sweep
+    table = (out / "il_results.md").read_text()
+    header = next(line for line in table.splitlines() if line.startswith("| learner |"))
+    for col in ("val_seen SPL", "val_seen Success", "val_seen nDTW", "val_seen DistanceToGoal", "val_unseen SPL",
+                "val_unseen Success", "val_unseen nDTW", "val_unseen SDTW", "val_unseen OracleSuccess"):
+        assert col in header
+    rows = [line.split("|")[1:3] for line in table.splitlines() if line.startswith("| ") and "---" not in line]
+    rows = [(a.strip(), b.strip()) for a, b in rows]
+    assert {("bc", "crl"), ("bc", "crl (shuffled)"), ("bc", "blind"), ("-", "random-agent")} <= set(rows)
+    assert ("bc", "blind (shuffled)") not in rows
+    cell = out / "cells" / "crl" / "instructionnav-bc" / "seed0"
+    for name in ("cell.json", "policy.safetensors", "metrics.csv", "checkpoint/state.safetensors",
+                 "episodes_val_seen.jsonl", "episodes_val_unseen.jsonl", "episodes_val_unseen-shuffled.jsonl"):
+        assert (cell / name).is_file(), name
+    data = json.loads((cell / "cell.json").read_text())
+    assert data["learner"] == "bc" and set(data["splits"]) == {"val_seen", "val_unseen"}
+    assert data["splits"]["val_unseen"]["episodes"] == get_il_profile("smoke", "instructionnav").eval_episodes
+    assert (out / "cells" / "random-agent" / "instructionnav" / "seed0" / "cell.json").is_file()
+    csv_text = (out / "il_results.csv").read_text()
+    assert csv_text.startswith("task,learner,method,split,n_seeds,spl_mean")
+    assert "instructionnav/bc/crl (shuffled)/val_seen" in json.loads((out / "il_results.json").read_text())
+    assert not (out / "results.md").exists()  # no RL cells were run
+
+
+def test_second_invocation_skips_finished_cells(il_sweep, capsys):
+    out, argv = il_sweep
+    cells = sorted((out / "cells").rglob("cell.json"))
+    stamps = [p.stat().st_mtime_ns for p in cells]
+    assert main(argv) == 0
+    assert [p.stat().st_mtime_ns for p in cells] == stamps
+    assert "val_unseen SPL" in capsys.readouterr().out
+
+
+def test_table_command_finds_il_cells(il_sweep, tmp_path, capsys):
+    out, _ = il_sweep
+    assert main(["table", "--runs", str(out), "--out", str(tmp_path)]) == 0
+    assert "val_seen SPL" in capsys.readouterr().out
+    assert (tmp_path / "il_results.md").is_file() and not (tmp_path / "results.md").exists()
+
+
+def test_instructionnav_with_rl_is_a_named_error(tmp_path, capsys):
+    assert main(["run", "--task", "instruction", "--profile", "smoke", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "--learner bc" in err and "dagger" in err
+    assert not (tmp_path / "cells").exists()
+
+
+def test_task_alias_and_learner_tasks():
+    assert split_tasks(["instruction"], ["bc"]) == ([], ["instructionnav"], False)
+    assert split_tasks(["objectnav", "probe"], ["rl", "dagger"]) == (["objectnav"], ["objectnav"], True)
+    rl, il, probing = split_tasks(["all"], ["rl"])
+    assert "instructionnav" not in rl and not il and not probing  # --task all keeps today's RL tasks
+    assert split_tasks(["all"], ["bc"])[1] == ["instructionnav", "objectnav", "imagenav"]
+    with pytest.raises(ValueError, match="--learner rl"):
+        split_tasks(["pointnav"], ["bc"])
+    with pytest.raises(ValueError, match="unknown learner"):
+        split_tasks(["objectnav"], ["ppo"])
+
+
+def test_controls_need_an_imitation_learner(tmp_path, capsys):
+    assert main(["run", "--method", "blind", "--task", "objectnav", "--profile", "smoke", "--out", str(tmp_path)]) == 2
+    assert "imitation-learning controls" in capsys.readouterr().err
+    assert main(["run", "--method", "scratch", "--task", "objectnav", "--learner", "bc", "--profile", "smoke",
+                 "--out", str(tmp_path)]) == 2
+    assert "random-init" in capsys.readouterr().err
+
+
+def test_blind_encoder_and_shuffled_instructions():
+    assert ZeroEncoder(7)(torch.ones(3, 3, 8, 8)).abs().sum() == 0
+    donors = shuffled_donors("val_unseen", [0, 1, 2, 3])
+    own = shuffled_donors("val_unseen", [0, 0])  # the donor of episode j is episode (j + n // 2) % n
+    assert not np.array_equal(donors[0][0], own[0][0]) or donors[0][1] != own[0][1]
+
+    class Echo:
+        def reset(self):
+            pass
+
+        def act(self, observations):
+            return int(observations["instruction_length"][0])
+
+    agent = ShuffledInstructionAgent(Echo(), donors)
+    lengths = []
+    for _ in range(4):
+        agent.reset()
+        lengths.append(agent.act({"instruction": None, "instruction_length": None}))
+    assert lengths == [d[1] for d in donors]
+    with pytest.raises(ValueError, match="at least 2"):
+        shuffled_donors("val_seen", [0])
