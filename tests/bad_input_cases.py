@@ -182,6 +182,14 @@ CASES = [
      "no file"),
     ("LPIPS weights that are not there", lambda t: __import__("crl_bench.profiles").profiles.get_profile(
         "smoke", lpips_vgg_weights="v.pth", lpips_lin_weights="l.pth"), "no file 'v.pth'"),
+    ("instruction following with the RL learner", lambda t: _cli("run", "--task", "instruction", "--profile", "smoke",
+                                                               "--out", str(t / "run")), "use --learner bc"),
+    ("an imitation control with the RL learner", lambda t: _cli("run", "--method", "blind", "--task", "objectnav",
+                                                              "--profile", "smoke", "--out", str(t / "run")),
+     "imitation-learning control"),
+    ("scratch with an imitation learner", lambda t: _cli("run", "--method", "scratch", "--task", "objectnav",
+                                                         "--learner", "bc", "--profile", "smoke", "--out",
+                                                         str(t / "run")), "use --method random-init"),
 ]
 """Running without the renderer is tested in ``tests/test_doctor.py`` (it needs a fresh process)."""
 

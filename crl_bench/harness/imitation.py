@@ -3,8 +3,9 @@
 A cell is ``(method, task, learner, seed)``; its directory ``cells/<method>/<task>-<learner>/seed<k>/``
 holds the :class:`~crl_bench.il.trainer.ILTrainer`'s run (``checkpoint/``, ``metrics.csv``: a killed
 cell resumes exactly), ``policy.safetensors``, ``episodes_<split>.jsonl`` per evaluation split
-(:func:`eval_splits`) and ``cell.json`` (its metrics per split; a cell with one is finished and
-skipped). The frozen encoder is any method's checkpoint, or one of the controls:
+(:func:`eval_splits`) and ``cell.json`` (its metrics per split, ``train_s`` and ``wall_s``: the
+seconds of training, and of the whole cell, in the call that finished it; a cell with one is
+finished and skipped). The frozen encoder is any method's checkpoint, or one of the controls:
 
 - ``random-init``: a frozen freshly initialised encoder of the pretraining profile's architecture
   (seeded by the cell's seed), as the probes' floor;
@@ -190,7 +191,7 @@ def run_il_cell(cfg: ILConfig, method: str, encoder_dir: Path | None, cell_dir: 
     start = time.perf_counter()
     set_learner_threads()
     cell_dir.mkdir(parents=True, exist_ok=True)
-    splits, shuffled, source = {}, {}, None
+    splits, shuffled, source, train_s = {}, {}, None, None
     learner = NO_LEARNER if method == RANDOM_AGENT else cfg.learner
     if method == RANDOM_AGENT:
         for split in eval_splits(cfg.task):
@@ -208,6 +209,7 @@ def run_il_cell(cfg: ILConfig, method: str, encoder_dir: Path | None, cell_dir: 
         policy_path = cell_dir / "policy.safetensors"
         if not policy_path.is_file():
             _train(cfg, policy, encoder, cell_dir)
+            train_s = round(time.perf_counter() - start, 1)
         else:
             try:
                 policy.load_state_dict(load_state(policy_path)[0]["policy"])
@@ -223,6 +225,6 @@ def run_il_cell(cfg: ILConfig, method: str, encoder_dir: Path | None, cell_dir: 
                                             cell_dir / f"episodes_{split}-{SHUFFLED}.jsonl")
     results = {"method": method, "task": cfg.task, "learner": learner, "seed": cfg.seed, "encoder": source,
                "splits": splits, **({SHUFFLED: shuffled} if shuffled else {}),
-               "config": asdict(cfg), "wall_s": round(time.perf_counter() - start, 1)}
+               "config": asdict(cfg), "train_s": train_s, "wall_s": round(time.perf_counter() - start, 1)}
     atomic_write_bytes(done, json.dumps(results, indent=2).encode())
     return results

@@ -130,8 +130,9 @@ def run(methods: list[str], tasks: list[str], profile: str = "small", seeds: int
     if downstream or probing:
         controls = [m for m in methods if m in IL_CONTROLS]
         if controls:
-            raise ValueError(f"{', '.join(controls)}: imitation-learning controls; run them with --learner bc or "
-                             "dagger on instructionnav, objectnav or imagenav")
+            what = "is an imitation-learning control" if len(controls) == 1 else "are imitation-learning controls"
+            raise ValueError(f"{', '.join(controls)} {what}: run it with --learner bc or dagger on instructionnav, "
+                             "objectnav or imagenav")
     if il_tasks and "scratch" in methods and not every:
         raise ValueError("scratch trains its encoder end to end, which the imitation learners (frozen, cached "
                          "features) do not: use --method random-init for a frozen untrained encoder")

@@ -15,7 +15,7 @@ from crl_bench.cli import main
 from crl_bench.harness.imitation import ShuffledInstructionAgent, ZeroEncoder, shuffled_donors
 from crl_bench.harness.run import split_tasks
 from crl_bench.models.encoders import make_encoder
-from crl_bench.profiles import get_il_profile
+from crl_bench.profiles import get_downstream_profile, get_il_profile
 
 
 @pytest.fixture(scope="module")
@@ -91,7 +91,7 @@ def test_task_alias_and_learner_tasks():
 
 def test_controls_need_an_imitation_learner(tmp_path, capsys):
     assert main(["run", "--method", "blind", "--task", "objectnav", "--profile", "smoke", "--out", str(tmp_path)]) == 2
-    assert "imitation-learning controls" in capsys.readouterr().err
+    assert "imitation-learning control" in capsys.readouterr().err
     assert main(["run", "--method", "scratch", "--task", "objectnav", "--learner", "bc", "--profile", "smoke",
                  "--out", str(tmp_path)]) == 2
     assert "random-init" in capsys.readouterr().err
@@ -118,3 +118,17 @@ def test_blind_encoder_and_shuffled_instructions():
     assert lengths == [d[1] for d in donors]
     with pytest.raises(ValueError, match="at least 2"):
         shuffled_donors("val_seen", [0])
+
+
+def test_dagger_on_objectnav_with_random_init(tmp_path):
+    from crl_bench.harness.run import run
+
+    table = run(["random-init"], ["objectnav"], profile="smoke", out=tmp_path, progress=False, learners=("dagger",))
+    assert "test SPL" in table and "test SoftSPL" in table and "nDTW" not in table
+    cell = tmp_path / "cells" / "random-init" / "objectnav-dagger" / "seed0"
+    data = json.loads((cell / "cell.json").read_text())
+    assert data["encoder"].startswith("small_cnn random init") and set(data["splits"]) == {"test"}
+    assert "shuffled" not in data
+    assert data["config"]["eval_max_distance"] == get_downstream_profile("smoke", "objectnav").eval_max_distance
+    logs = (cell / "metrics.csv").read_text().splitlines()
+    assert [line.split(",")[:4] for line in logs[1:]] == [["0", "0", "1.0", "2"], ["1", "0", "0.75", "4"]]
