@@ -239,6 +239,11 @@ def run_imitation(methods: list[str], tasks: list[str], learners: list[str], pro
     from crl_bench.harness.imitation import IL_CONTROLS, RANDOM_AGENT, cell_dir_of, run_il_cell
     from crl_bench.profiles import get_il_profile
 
+    import os
+
+    if int(os.environ.get("WORLD_SIZE", "1")) > 1:
+        raise ValueError("imitation cells run in one process (their features are cached on one CPU): start "
+                         "crl-bench run --learner bc/dagger without torchrun")
     overrides = {**(il_overrides or {}), **({"image_size": image_size} if image_size is not None else {})}
     architecture = get_profile(profile).encoder
     wanted = set()
