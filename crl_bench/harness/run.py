@@ -235,11 +235,11 @@ def run_imitation(methods: list[str], tasks: list[str], learners: list[str], pro
     """The imitation cells of every (method, task, learner, seed) (:mod:`crl_bench.harness.imitation`;
     ``random-agent``: one cell per (task, seed)), skipping finished ones; writes ``il_results.*``
     and returns its Markdown."""
+    import os
+
     from crl_bench.harness.il_tables import il_markdown, write_il_tables
     from crl_bench.harness.imitation import IL_CONTROLS, RANDOM_AGENT, cell_dir_of, run_il_cell
     from crl_bench.profiles import get_il_profile
-
-    import os
 
     if int(os.environ.get("WORLD_SIZE", "1")) > 1:
         raise ValueError("imitation cells run in one process (their features are cached on one CPU): start "
