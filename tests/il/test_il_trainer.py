@@ -81,3 +81,16 @@ def test_config_validates():
         ILConfig(learner="ppo")
     assert ILConfig(learner="bc", iterations=10).num_iterations == 1
     assert ILConfig(learner="dagger", iterations=10).num_iterations == 10
+
+
+def test_episodes_per_iteration_draws_distinct_episodes():
+    import numpy as np
+
+    cfg = _cfg()
+    policy = build_policy(cfg, PixelMeanEncoder.feature_dim, "instruction", vocab_size=8)
+    collect = env_collector(FakeCorridor((1, 2, 3, 4, 5, 6)), PixelMeanEncoder(), list(range(6)), 12,
+                            per_iteration=3)
+    lengths = [[len(e) for e in collect(policy, 1.0, np.random.default_rng([0, i]))] for i in (0, 0, 1)]
+    assert len(lengths[0]) == 3 and len(set(lengths[0])) == 3  # distinct episodes (lengths follow distances)
+    assert lengths[0] == lengths[1] and lengths[0] == sorted(lengths[0])  # seeded, walked in index order
+    assert lengths[2] != lengths[0]  # another iteration draws others
