@@ -385,9 +385,9 @@ walks 100 of the 1000 ``train`` episodes with the oracle (VLN-CE: all), trains V
 of minibatch 5 at its learning rate, and evaluates 25 episodes of each split with at most 150
 steps (InstructionNav's reference walks are at most 96 positions), twice with the shuffled
 control; DAgger's cell: 3 iterations of 60 episodes each (:data:`IL_LEARNER_OVERRIDES`; VLN-CE: 10
-of 5000). Collection costs ~0.1 s a step on the loaded 2-core CPU (rendering, the frozen encoder,
-a house load per episode), an epoch ~0.2 s per episode (issue 15's report has the cell times);
-``paper`` is VLN-CE's settings (:class:`crl_bench.il.config.ILConfig`'s defaults)."""
+of 5000). Measured on the 2-core CPU while a study held it (load average ~6, the cell at nice 10):
+an InstructionNav BC cell (random-init) took 23 min 50 s of wall time but 3 min 44 s of CPU time,
+which is what it needs on a quiet machine; ``paper`` is VLN-CE's settings (:class:`crl_bench.il.config.ILConfig`'s defaults)."""
 IL_LEARNER_OVERRIDES: dict[str, dict[str, dict]] = {
     "small": {"dagger": {"episodes_per_iteration": 60}},
 }
