@@ -388,7 +388,8 @@ control; DAgger's cell: 3 iterations of 60 episodes each (:data:`IL_LEARNER_OVER
 of 5000). Measured on the 2-core CPU while a study held it (load average ~6, the cell at nice 10):
 an InstructionNav BC cell (random-init) took 23 min 50 s of wall time but 3 min 44 s of CPU time,
 a DAgger cell 26 min 8 s of wall time and ~5 min 35 s of CPU time (the CPU times are what they
-need on a quiet machine; not yet measured there); ``paper`` is VLN-CE's settings (:class:`crl_bench.il.config.ILConfig`'s defaults)."""
+need on a quiet machine; not yet measured there); ``paper`` is VLN-CE's settings
+(:class:`crl_bench.il.config.ILConfig`'s defaults)."""
 IL_LEARNER_OVERRIDES: dict[str, dict[str, dict]] = {
     "small": {"dagger": {"episodes_per_iteration": 60}},
 }
