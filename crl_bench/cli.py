@@ -258,6 +258,7 @@ def run(method: list[str] = ["crl"], task: list[str] = ["objectnav"],  # noqa: B
         weights: str | None = None, image_size: int | None = None, pretrain_seeds: int = 1,
         probe_data: Path | None = None, video: int = 0, wandb: bool = False,
         learner: list[Literal["rl", "bc", "dagger"]] = ["rl"],  # noqa: B006
+        il_walks: Path | None = None,
         pretrain_config: Annotated[GridPretrainFlags, tyro.conf.arg(name="pretrain")] = GRID_PRETRAIN_FLAGS,
         downstream_config: Annotated[GridDownstreamFlags, tyro.conf.arg(name="downstream")] = GRID_DOWNSTREAM_FLAGS,
         il_config: Annotated[GridILFlags, tyro.conf.arg(name="il")] = GRID_IL_FLAGS,
@@ -304,6 +305,8 @@ def run(method: list[str] = ["crl"], task: list[str] = ["objectnav"],  # noqa: B
         downstream_config: any downstream config field, ``--downstream.FIELD`` (``--help`` lists them).
         learner: rl (PPO, the default), bc (behaviour cloning), dagger; one or more.
         il_config: any imitation config field, ``--il.FIELD`` (``--help`` lists them).
+        il_walks: the imitation cells' shared cache of the oracle's walks of the train episodes
+            (rendered once, encoded by each cell; default <out>/il_walks).
     """
     from crl_bench.harness.run import run as run_grid
     from crl_bench.rl.distributed import context
@@ -312,7 +315,7 @@ def run(method: list[str] = ["crl"], task: list[str] = ["objectnav"],  # noqa: B
                      image_size=image_size, pretrain_seeds=pretrain_seeds, probe_data=probe_data, videos=video,
                      wandb=wandb, pretrain_overrides=set_fields(pretrain_config),
                      downstream_overrides=set_fields(downstream_config), learners=tuple(learner),
-                     il_overrides=set_fields(il_config))
+                     il_overrides=set_fields(il_config), il_walks=il_walks)
     if context().is_main:  # under torchrun, rank 0 reports
         print(table)
         wrote = ((["results.md", "results.csv", "results.json", "training_curves.png"]

@@ -148,26 +148,58 @@ def _evaluate(cfg: ILConfig, agent, split: str, indices: list[int], progress: bo
     return {"episodes": len(records), **summarize(records)}
 
 
-def _train(cfg: ILConfig, policy, encoder, cell_dir: Path) -> None:
-    from crl_bench.harness.evaluate import make_eval_env
-    from crl_bench.il.trainer import ILTrainer, env_collector
+class _LazyEnv:
+    """An env made on first use (a BC cell whose walks are all cached never loads a house)."""
 
-    env = make_eval_env(cfg.task, "train", image_size=cfg.image_size, max_episode_steps=cfg.max_episode_steps)
+    def __init__(self, make):
+        self._make, self._env = make, None
+
+    def __getattr__(self, name):
+        if self._env is None:
+            self._env = self._make()
+        return getattr(self._env, name)
+
+    def close(self) -> None:
+        """Close the env if it was made."""
+        if self._env is not None:
+            self._env.close()
+
+
+def _train(cfg: ILConfig, policy, encoder, cell_dir: Path, walks_dir: Path | None = None,
+           progress: bool = False) -> None:
+    from crl_bench.envs.episodes import load_episodes
+    from crl_bench.harness.evaluate import make_eval_env
+    from crl_bench.il.trainer import ILTrainer, cached_collector, env_collector
+    from crl_bench.il.walks import WalkCache
+    from crl_bench.registry import task_class
+
+    def make():
+        return make_eval_env(cfg.task, "train", image_size=cfg.image_size, max_episode_steps=cfg.max_episode_steps)
+
+    env = _LazyEnv(make)
+    cache = None
     freeze = gc.get_freeze_count() == 0  # house loads gc.collect(): keep the models out of it (as evaluate)
     if freeze:
         gc.freeze()
     try:
-        collect = env_collector(env, encoder, list(range(len(env.unwrapped.fixed_episodes))), cfg.max_episode_steps,
-                                cfg.seed, cfg.episodes_per_iteration)
+        indices = list(range(len(load_episodes(cfg.task, "train"))))
+        collect = env_collector(env, encoder, indices, cfg.max_episode_steps, cfg.seed, cfg.episodes_per_iteration)
+        if walks_dir is not None:
+            cache = WalkCache(walks_dir, cfg.task, "train", cfg.image_size, cfg.max_episode_steps, make,
+                              task_class(cfg.task).GOAL_KEY)
+            collect = cached_collector(cache, encoder, indices, cfg.episodes_per_iteration, collect,
+                                       progress=progress)
         ILTrainer(cfg, policy, collect, cell_dir).train(resume=True)
     finally:
         if freeze:
             gc.unfreeze()
+        if cache is not None:
+            cache.close()
         env.close()
 
 
 def run_il_cell(cfg: ILConfig, method: str, encoder_dir: Path | None, cell_dir: Path, architecture: str,
-                progress: bool = True) -> dict:
+                progress: bool = True, walks_dir: Path | None = None) -> dict:
     """Train (resuming if interrupted) and evaluate one imitation cell; returns its ``cell.json``.
 
     Args:
@@ -177,6 +209,9 @@ def run_il_cell(cfg: ILConfig, method: str, encoder_dir: Path | None, cell_dir: 
         cell_dir: the cell's directory (:func:`cell_dir_of`).
         architecture: the controls' encoder architecture (the pretraining profile's).
         progress: progress bars.
+        walks_dir: the shared cache of the oracle's walks (:mod:`crl_bench.il.walks`) BC and DAgger's
+            iteration 0 encode instead of walking the episodes again (``crl-bench run``:
+            ``<out>/il_walks``); None walks them live.
     """
     from crl_bench.harness.evaluate import RandomAgent, redo_fix
     from crl_bench.il.agent import Seq2SeqAgent
@@ -208,7 +243,7 @@ def run_il_cell(cfg: ILConfig, method: str, encoder_dir: Path | None, cell_dir: 
         policy = build_policy(cfg, encoder.feature_dim, goal, vocab_size=vocab)
         policy_path = cell_dir / "policy.safetensors"
         if not policy_path.is_file():
-            _train(cfg, policy, encoder, cell_dir)
+            _train(cfg, policy, encoder, cell_dir, walks_dir, progress)
             train_s = round(time.perf_counter() - start, 1)
         else:
             try:

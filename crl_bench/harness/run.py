@@ -107,7 +107,7 @@ def run(methods: list[str], tasks: list[str], profile: str = "small", seeds: int
         pretrain_seeds: int = 1, probe_data: Path | None = None, random_init_seeds: int = 3, videos: int = 0,
         n_boot: int = 1000, wandb: bool = False, pretrain_overrides: dict | None = None,
         downstream_overrides: dict | None = None, learners: tuple[str, ...] = ("rl",),
-        il_overrides: dict | None = None) -> str:
+        il_overrides: dict | None = None, il_walks: Path | None = None) -> str:
     """Run the grid of (method, task, seed) cells, skipping finished ones; return the Markdown table(s).
 
     ``pretrain_seeds``, ``probe_data`` (default ``<out>/probe_data``, built at the encoders' input
@@ -119,7 +119,8 @@ def run(methods: list[str], tasks: list[str], profile: str = "small", seeds: int
     downstream cell (``crl-bench run --pretrain.FIELD`` / ``--downstream.FIELD``). ``learners``:
     ``rl`` (the downstream PPO cells) and/or ``bc``, ``dagger`` (imitation cells of InstructionNav,
     ObjectNav, ImageNav: :func:`run_imitation`, their table ``il_results.*``); ``il_overrides``:
-    imitation config fields (``--il.FIELD``).
+    imitation config fields (``--il.FIELD``); ``il_walks``: the imitation cells' shared cache of
+    the oracle's walks (default ``<out>/il_walks``).
     """
     from crl_bench.harness.imitation import IL_CONTROLS
 
@@ -173,7 +174,8 @@ def run(methods: list[str], tasks: list[str], profile: str = "small", seeds: int
     if il_tasks:
         tables.append(run_imitation([m for m in methods if m != "scratch"], il_tasks,
                                     [learner for learner in learners if learner != "rl"], profile, seeds, encoder,
-                                    out, weights, progress, image_size, wandb, pretrain_overrides, il_overrides))
+                                    out, weights, progress, image_size, wandb, pretrain_overrides, il_overrides,
+                                    il_walks))
     if probing:
         tables.append(run_probes([m for m in methods if m != "scratch"], profile, out, encoder, weights, progress,
                                  pretrain_seeds, probe_data, random_init_seeds, n_boot, wandb, pretrain_overrides))
@@ -231,10 +233,11 @@ def run_probes(methods: list[str], profile: str, out: Path, encoder: Path | None
 def run_imitation(methods: list[str], tasks: list[str], learners: list[str], profile: str, seeds: int | None,
                   encoder: Path | None, out: Path, weights: str | None, progress: bool, image_size: int | None,
                   wandb: bool = False, pretrain_overrides: dict | None = None,
-                  il_overrides: dict | None = None) -> str:
+                  il_overrides: dict | None = None, il_walks: Path | None = None) -> str:
     """The imitation cells of every (method, task, learner, seed) (:mod:`crl_bench.harness.imitation`;
     ``random-agent``: one cell per (task, seed)), skipping finished ones; writes ``il_results.*``
-    and returns its Markdown."""
+    and returns its Markdown. The oracle's walks of the train episodes are cached once for all cells
+    in ``il_walks`` (default ``<out>/il_walks``; :mod:`crl_bench.il.walks`)."""
     import os
 
     from crl_bench.harness.il_tables import il_markdown, write_il_tables
@@ -255,7 +258,8 @@ def run_imitation(methods: list[str], tasks: list[str], learners: list[str], pro
                 cfg = get_il_profile(profile, task, learner, **overrides)
                 for seed in range(seeds if seeds is not None else cfg.seeds):
                     cell_dir = cell_dir_of(out, method, task, learner, seed)
-                    run_il_cell(cfg.replace(seed=seed), method, enc_dir, cell_dir, architecture, progress)
+                    run_il_cell(cfg.replace(seed=seed), method, enc_dir, cell_dir, architecture, progress,
+                                walks_dir=Path(il_walks) if il_walks is not None else out / "il_walks")
                     wanted.add(cell_dir.resolve())
     cells = [c for c in find_cells([out / "cells"], il=True) if Path(c["_dir"]).resolve() in wanted]
     if distributed.context().is_main:

@@ -30,7 +30,7 @@ from crl_bench.il.config import ILConfig
 from crl_bench.il.data import Episode, collect_episode, dagger_beta, episodes_from_state, episodes_to_state, pad_batch
 from crl_bench.il.seq2seq import Seq2SeqPolicy
 
-__all__ = ["ILTrainer", "Collector", "build_policy", "env_collector", "imitation_loss"]
+__all__ = ["ILTrainer", "Collector", "build_policy", "env_collector", "cached_collector", "imitation_loss"]
 
 Collector = Callable[[Seq2SeqPolicy, float, np.random.Generator], list[Episode]]
 """``collect(policy, beta, rng) -> episodes`` of one iteration (:func:`env_collector`, or a fake)."""
@@ -53,14 +53,43 @@ def env_collector(env, encoder, episode_indices: list[int], max_steps: int, seed
     encoder.eval()
 
     def collect(policy: Seq2SeqPolicy, beta: float, rng: np.random.Generator) -> list[Episode]:
-        todo = list(episode_indices)
-        if per_iteration is not None and per_iteration < len(todo):
-            todo = sorted(int(k) for k in rng.choice(todo, per_iteration, replace=False))
+        todo = _draw(episode_indices, per_iteration, rng)
         policy.eval()
         try:
             return [collect_episode(env, k, encoder, policy, beta, rng, max_steps, seed) for k in todo]
         finally:
             policy.train()
+
+    return collect
+
+
+def _draw(episode_indices: list[int], per_iteration: int | None, rng: np.random.Generator) -> list[int]:
+    todo = list(episode_indices)
+    if per_iteration is not None and per_iteration < len(todo):
+        todo = sorted(int(k) for k in rng.choice(todo, per_iteration, replace=False))
+    return todo
+
+
+def cached_collector(cache, encoder, episode_indices: list[int], per_iteration: int | None, live: Collector,
+                     batch_frames: int = 256, chunk_episodes: int = 64, progress: bool = False) -> Collector:
+    """:func:`env_collector`'s episodes, from a :class:`crl_bench.il.walks.WalkCache` wherever the
+    oracle acts alone (``beta == 1``: BC, DAgger's iteration 0): the same draw of episodes from
+    ``rng``, their cached walks (rendered once, when missing) encoded ``batch_frames`` frames at a
+    time, ``chunk_episodes`` walks in memory at once. Iterations with ``beta < 1`` call ``live``."""
+    from crl_bench.il.walks import encode_walks
+
+    encoder.eval()
+
+    def collect(policy: Seq2SeqPolicy, beta: float, rng: np.random.Generator) -> list[Episode]:
+        if beta < 1.0:
+            return live(policy, beta, rng)
+        todo = _draw(episode_indices, per_iteration, rng)
+        cache.ensure(todo, progress=progress)
+        out: list[Episode] = []
+        for s in range(0, len(todo), chunk_episodes):
+            walks = [cache.read(k) for k in todo[s:s + chunk_episodes]]
+            out.extend(encode_walks(walks, encoder, policy.none_action, batch_frames))
+        return out
 
     return collect
 
