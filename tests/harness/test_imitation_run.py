@@ -48,6 +48,7 @@ def test_cli_sweep_writes_table_2(il_sweep, capsys):
     assert data["learner"] == "bc" and set(data["splits"]) == {"val_seen", "val_unseen"}
     assert data["splits"]["val_unseen"]["episodes"] == get_il_profile("smoke", "instructionnav").eval_episodes
     assert (out / "cells" / "random-agent" / "instructionnav" / "seed0" / "cell.json").is_file()
+    assert list((out / "il_walks").glob("instructionnav-train-*/ep*.safetensors"))  # the sweep's walk cache
     csv_text = (out / "il_results.csv").read_text()
     assert csv_text.startswith("task,learner,method,split,n_seeds,spl_mean")
     assert "instructionnav/bc/crl (shuffled)/val_seen" in json.loads((out / "il_results.json").read_text())
