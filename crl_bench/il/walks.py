@@ -16,8 +16,10 @@ Layout and safety:
   digest, so another directory: a stale cache is never read, it is just left behind.
 - ``ep<index>.safetensors``: one walk, written atomically (:func:`crl_bench.files.atomic_write_bytes`)
   with its key digest, episode index and the sha256 of its tensors in the metadata. A build killed
-  part-way leaves only complete walk files (and temp files, removed on the next build); the next
-  use renders the missing ones. Reading checks the file's key, index and checksum and raises
+  part-way leaves only complete walk files (and temp files, never read, removed by a later build
+  once an hour old); the next use renders the missing ones. Sweeps may share a cache: each walk
+  is written whole under its final name, so two writers of one walk only replace equal files.
+  Reading checks the file's key, index and checksum and raises
   :class:`WalkCacheError` (the file and the fix) when a file is foreign or damaged. Only
   safetensors and JSON are read: nothing is unpickled.
 """
@@ -26,6 +28,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -46,6 +49,9 @@ RENDER_PACKAGES = ("envs", "scenes")
 """Subpackages of ``crl_bench`` whose source can change a rendered frame or the oracle's walk."""
 NO_ACTION = -1
 """``prev_actions`` at step 0 in a walk file (the policy's ``none_action`` when encoded)."""
+STALE_TEMP_S = 3600.0
+"""Temp files of walk writes older than this are a killed build's and removed (younger ones may be
+another sweep's write in progress, sharing the cache)."""
 RENDERED = {"episodes": 0}
 """Walks rendered by this process (tests count re-renders with it)."""
 
@@ -172,8 +178,10 @@ class WalkCache:
                                      f"{self.fix}")
         else:
             atomic_write_bytes(kpath, (json.dumps(self.key, indent=2, sort_keys=True) + "\n").encode())
-        for tmp in self.dir.glob(".*.tmp"):  # a killed write's leftovers (one writer per cache)
-            tmp.unlink(missing_ok=True)
+        now = time.time()
+        for tmp in self.dir.glob(".*.tmp"):  # a killed write's leftovers (never read: not ep*.safetensors)
+            if now - tmp.stat().st_mtime > STALE_TEMP_S:  # not a concurrent sweep's write in progress
+                tmp.unlink(missing_ok=True)
         self._checked = True
 
     def missing(self, indices: list[int]) -> list[int]:

@@ -3,6 +3,8 @@ collector computes with beta = 1, a foreign or damaged cache is a named error, a
 never read half-written and resumes."""
 
 import json
+import os
+import time
 
 import numpy as np
 import pytest
@@ -117,11 +119,14 @@ def test_a_killed_build_is_not_read_and_resumes(tmp_path):
         cache.ensure([0, 1, 2])
     stale = cache.dir / f".{cache.path(2).name}.abc123.tmp"  # what a kill inside the atomic write leaves
     stale.write_bytes(b"half a walk")
+    os.utime(stale, (time.time() - 2 * W.STALE_TEMP_S,) * 2)
+    fresh = cache.dir / f".{cache.path(2).name}.def456.tmp"  # another sweep's write in progress
+    fresh.write_bytes(b"a walk being written")
     assert cache.missing([0, 1, 2]) == [2]
     before = W.RENDERED["episodes"]
     resumed = _fake_cache(tmp_path)
     assert resumed.ensure([0, 1, 2]) == 1 and W.RENDERED["episodes"] == before + 1
-    assert not stale.exists()
+    assert not stale.exists() and fresh.exists()
     episodes = encode_walks([resumed.read(i) for i in range(3)], PixelMeanEncoder(), none_action=6)
     assert [e.labels.tolist() for e in episodes] == [[1, 0], [1, 1, 0], [1, 1, 1, 0]]
     assert episodes[2].prev_actions.tolist() == [6, 1, 1, 1]
