@@ -216,6 +216,11 @@ REP_SAMPLING = ("disjoint", "replacement")
 """Valid :attr:`PretrainConfig.rep_sampling` values."""
 
 
+_SMALL = PretrainConfig(
+    num_envs=2, image_size=64, max_episode_steps=250, total_frames=90_000, backend="cpu",
+    policy_encoder="small_cnn", hidden_size=256, rollout_steps=128, ppo_epochs=4, num_minibatches=2,
+    encoder="small_cnn", rep_updates=5, rep_batch_size=128, checkpoint_every=10, device="cpu",
+)
 
 PROFILES: dict[str, PretrainConfig] = {
     "smoke": PretrainConfig(
@@ -224,19 +229,14 @@ PROFILES: dict[str, PretrainConfig] = {
         encoder="small_cnn", projection_hidden=64, rep_updates=1, rep_batch_size=16,
         rnd_feature_dim=64, rnd_init_steps=8, checkpoint_every=2, device="cpu", diagnostics=False,
     ),
-    "small": PretrainConfig(
-        num_envs=2, image_size=64, max_episode_steps=250, total_frames=90_000, backend="cpu",
-        policy_encoder="small_cnn", hidden_size=256, rollout_steps=128, ppo_epochs=4, num_minibatches=2,
-        encoder="small_cnn", rep_updates=5, rep_batch_size=128, checkpoint_every=10, device="cpu",
-    ),
+    "small": _SMALL,
+    "medium": _SMALL.replace(total_frames=180_224),
     "paper": PretrainConfig(),
 }
-PROFILES["medium"] = PROFILES["small"].replace(total_frames=180_224)
-"""``medium``: ``small`` trained twice as long (704 updates; issue 12's fallback when 90k frames shows no
-ordering): about 45 min for crl on the 2-core CPU, two runs at a time; counts and atc take longer."""
-PROFILES = {name: PROFILES[name] for name in ("smoke", "small", "medium", "paper")}
-"""The scale profiles: ``smoke`` (seconds, tests), ``small`` (a 2-core CPU), ``medium`` (``small`` x2
-frames), ``paper`` (GPUs)."""
+"""The scale profiles: ``smoke`` (seconds, tests), ``small`` (a 2-core CPU), ``medium`` (``small``
+trained twice as long, 704 updates: issue 12's fallback when 90k frames shows no ordering; a crl
+run is estimated at ~45 min alone on the 2-core CPU, from ``small``'s ~23 min, and took 81-89 min
+beside other work, ``baselines/pretrain_medium/``; counts and atc take longer), ``paper`` (GPUs)."""
 
 
 def parse_overrides(config_cls, items) -> dict:

@@ -16,6 +16,7 @@ import numpy as np
 import torch
 
 from crl_bench.il.seq2seq import IMAGEGOAL_KEY, INSTRUCTION_KEY, LENGTH_KEY
+from crl_bench.models.policy import to_image
 
 __all__ = ["Episode", "dagger_beta", "inflection_weights", "collect_episode", "pad_batch",
            "episodes_to_state", "episodes_from_state"]
@@ -61,18 +62,27 @@ def inflection_weights(labels: torch.Tensor, weight: float = 3.2) -> torch.Tenso
     return torch.where(changed, torch.tensor(float(weight)), torch.tensor(1.0))
 
 
-def _to_image(x: torch.Tensor) -> torch.Tensor:
-    return x.permute(0, 3, 1, 2).float() / 255.0
-
-
-def _goal_of(obs: dict, goal_key: str | None, encoder) -> dict[str, torch.Tensor]:
+def goal_observation(obs: dict, goal_key: str | None) -> dict[str, torch.Tensor]:
+    """The unbatched goal observation of a single env's ``obs``: the instruction's token ids and
+    length, or the goal category (int64), or the goal image as rendered; ``{}`` without a goal."""
     if goal_key is None:
         return {}
     if goal_key == INSTRUCTION_KEY:
         return {INSTRUCTION_KEY: obs[INSTRUCTION_KEY][0].long().cpu(), LENGTH_KEY: obs[LENGTH_KEY][0].long().cpu()}
     if goal_key == IMAGEGOAL_KEY:
-        return {IMAGEGOAL_KEY: encoder(_to_image(obs[IMAGEGOAL_KEY]))[0].cpu()}
+        return {IMAGEGOAL_KEY: obs[IMAGEGOAL_KEY][0].cpu()}
     return {goal_key: obs[goal_key][0].long().cpu()}
+
+
+def episode_over(terminated, truncated) -> bool:
+    """Whether a single env's step ended its episode (``terminated`` or ``truncated``, any shape)."""
+    return bool(np.asarray(terminated).reshape(-1)[0]) or bool(np.asarray(truncated).reshape(-1)[0])
+
+
+def _goal_of(obs: dict, goal_key: str | None, encoder) -> dict[str, torch.Tensor]:
+    if goal_key == IMAGEGOAL_KEY:  # the policy takes the goal image's frozen feature
+        return {IMAGEGOAL_KEY: encoder(to_image(obs[IMAGEGOAL_KEY]))[0].cpu()}
+    return goal_observation(obs, goal_key)
 
 
 @torch.no_grad()
@@ -98,7 +108,7 @@ def collect_episode(env, episode_index: int, encoder, policy, beta: float, rng: 
     prev = policy.none_action
     feats, labels, prevs = [], [], []
     for _ in range(max_steps):
-        f = encoder(_to_image(obs["rgb"]))
+        f = encoder(to_image(obs["rgb"]))
         label = int(env.unwrapped.oracle_action()[0])
         action = label
         if beta < 1.0:  # the agent steps every time, so its state follows the executed actions
@@ -112,7 +122,7 @@ def collect_episode(env, episode_index: int, encoder, policy, beta: float, rng: 
         prevs.append(prev)
         obs, _, term, trunc, _ = env.step(action)
         prev = action
-        if bool(np.asarray(term).reshape(-1)[0]) or bool(np.asarray(trunc).reshape(-1)[0]):
+        if episode_over(term, trunc):
             break
     return Episode(torch.stack(feats).float(), torch.tensor(labels), torch.tensor(prevs), goal)
 

@@ -37,8 +37,9 @@ import numpy as np
 import torch
 
 from crl_bench.files import RunFileError, atomic_write_bytes
-from crl_bench.il.data import Episode
-from crl_bench.il.seq2seq import IMAGEGOAL_KEY, INSTRUCTION_KEY, LENGTH_KEY
+from crl_bench.il.data import Episode, episode_over, goal_observation
+from crl_bench.il.seq2seq import IMAGEGOAL_KEY
+from crl_bench.models.policy import to_image
 
 __all__ = ["FORMAT_VERSION", "Walk", "WalkCacheError", "WalkCache", "render_code_hash", "walks_key",
            "walk_oracle", "encode_walks", "RENDERED"]
@@ -113,14 +114,8 @@ def walk_oracle(env, episode_index: int, goal_key: str | None, max_steps: int, s
     """Walk fixed episode ``episode_index`` of a single-env task with its oracle, keeping the frames
     (the steps of :func:`crl_bench.il.data.collect_episode` with ``beta = 1``)."""
     obs, _ = env.reset(seed=seed, options={"episode_index": int(episode_index)})
-    goal: dict[str, np.ndarray] = {}
-    if goal_key == INSTRUCTION_KEY:
-        goal = {INSTRUCTION_KEY: obs[INSTRUCTION_KEY][0].long().cpu().numpy(),
-                LENGTH_KEY: obs[LENGTH_KEY][0].long().cpu().numpy()}
-    elif goal_key == IMAGEGOAL_KEY:
-        goal = {IMAGEGOAL_KEY: obs[IMAGEGOAL_KEY][0].cpu().numpy().astype(np.uint8)}
-    elif goal_key is not None:
-        goal = {goal_key: obs[goal_key][0].long().cpu().numpy()}
+    goal = {k: v.numpy().astype(np.uint8) if k == IMAGEGOAL_KEY else v.numpy()
+            for k, v in goal_observation(obs, goal_key).items()}
     frames, labels, prevs, prev = [], [], [], NO_ACTION
     for _ in range(max_steps):
         frames.append(obs["rgb"][0].cpu().numpy().astype(np.uint8))
@@ -129,7 +124,7 @@ def walk_oracle(env, episode_index: int, goal_key: str | None, max_steps: int, s
         prevs.append(prev)
         obs, _, term, trunc, _ = env.step(label)
         prev = label
-        if bool(np.asarray(term).reshape(-1)[0]) or bool(np.asarray(trunc).reshape(-1)[0]):
+        if episode_over(term, trunc):
             break
     RENDERED["episodes"] += 1
     return Walk(np.stack(frames), np.asarray(labels, np.int64), np.asarray(prevs, np.int64), goal)
@@ -247,17 +242,13 @@ def _key_diff(found: dict, expected: dict) -> str:
     return "; ".join(diff) or "same fields"
 
 
-def _images(frames: np.ndarray) -> torch.Tensor:
-    return torch.from_numpy(frames).permute(0, 3, 1, 2).float() / 255.0
-
-
 @torch.no_grad()
 def encode_walks(walks: list[Walk], encoder, none_action: int, batch_frames: int = 256) -> list[Episode]:
     """The imitation episodes of ``walks``: their frames (and image goals) encoded by the frozen
     ``encoder`` ``batch_frames`` at a time, the labels and previous actions as walked."""
     frames = [w.frames for w in walks] + [w.goal[IMAGEGOAL_KEY][None] for w in walks if IMAGEGOAL_KEY in w.goal]
     flat = np.concatenate(frames) if frames else np.zeros((0, 1, 1, 3), np.uint8)
-    feats = torch.cat([encoder(_images(flat[s:s + batch_frames])).float().cpu()
+    feats = torch.cat([encoder(to_image(torch.from_numpy(flat[s:s + batch_frames]))).float().cpu()
                        for s in range(0, len(flat), batch_frames)]) if len(flat) else torch.zeros(0, 0)
     out, start = [], 0
     n_frames = sum(len(w.frames) for w in walks)

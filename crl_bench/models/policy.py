@@ -54,7 +54,7 @@ def _require(obs: dict, key: str, why: str) -> torch.Tensor:
     return obs[key]
 
 
-def _to_image(x: torch.Tensor) -> torch.Tensor:
+def to_image(x: torch.Tensor) -> torch.Tensor:
     """``(B, H, W, 3)`` values in [0, 255] (uint8 normally) -> float ``(B, 3, H, W)`` in [0, 1]."""
     if x.ndim != 4 or x.shape[-1] != 3:
         raise ValueError(f"expected channels-last images (B, H, W, 3); got {tuple(x.shape)}")
@@ -180,7 +180,7 @@ class ActorCritic(nn.Module):
     # --------------------------------------------------------------- features
 
     def _encode(self, images: torch.Tensor) -> torch.Tensor:
-        x = _to_image(images)
+        x = to_image(images)
         fn = self.encoder if self.visual_input == "pooled" else (lambda v: self.encoder.spatial_map(v).flatten(1))
         if self.freeze_encoder:
             with torch.no_grad():
