@@ -19,11 +19,13 @@ import errno
 import json
 import os
 import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-__all__ = ["CheckpointWriteError", "NamedError", "RunFileError", "atomic_write_bytes", "load_json", "load_jsonl",
-           "remove_stale_temp_files", "stable_safetensors", "write_failed"]
+__all__ = ["CheckpointWriteError", "NamedError", "RunFileError", "atomic_write_bytes", "exclusive", "load_json",
+           "load_jsonl", "remove_stale_temp_files", "stable_safetensors", "write_failed"]
 
 
 class NamedError(Exception):
@@ -170,3 +172,26 @@ def load_jsonl(path: str | os.PathLike, fix: str, required: tuple[str, ...] = ()
             raise RunFileError(f"{path} line {k} is not a crl-bench record (no {missing[0]!r}); {fix}")
         out.append(rec)
     return out
+
+
+@contextmanager
+def exclusive(path: str | os.PathLike, what: str) -> Iterator[None]:
+    """Hold an exclusive advisory lock on the file ``path`` (created) for the ``with`` block.
+
+    Processes on this machine that lock the same file run their blocks one at a time; a second one
+    says that it waits (``what`` names the work) and goes on when the first is done. The kernel
+    drops the lock when its holder dies, so a killed process never leaves it held."""
+    import fcntl
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "a+") as fh:
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            print(f"waiting for another process to finish {what} (lock {path}) ...", flush=True)
+            fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)

@@ -49,9 +49,10 @@ def leaderboard(action: Annotated[Literal["check", "submit", "show", "remove", "
         from crl_bench.leaderboard.suite import evaluate
         from crl_bench.probes.data import code_version
 
-        metrics = evaluate(sub, s, work)
+        code = code_version()
+        metrics = evaluate(sub, s, work, code_version=code)
         row_id = store.add(db, {"name": name, "sha256": sub.sha256, "architecture": sub.architecture,
-                                "input_size": sub.input_size, "code_version": code_version(), "profile": s.profile,
+                                "input_size": sub.input_size, "code_version": code, "profile": s.profile,
                                 "suite_version": s.version, "baseline": baseline, "metrics": metrics})
         print(f"stored as id {row_id}")
         action = "show"

@@ -4,16 +4,22 @@ A suite names a profile, the frozen-encoder downstream tasks and their seeds (fi
 ``crl_bench.harness.downstream.run_cell``) and whether the linear probes run
 (``crl_bench.probes``, on probe data rendered once per image size and shared). Its ``version``
 changes whenever anything that moves a number changes, so rows of different versions are never
-ranked together. Work happens in ``<work>/<sha256>/``, cell by cell: an interrupted ``submit``
-resumes the finished cells.
+ranked together. Work happens in ``<work>/<sha256>/<version>/``, cell by cell: an interrupted
+``submit`` resumes the finished cells, provided the code is the version that computed them (its
+``evaluation.json``), so one row never mixes two code versions. One evaluation of given weights runs
+at a time (a lock file there): the same weights submitted twice at once are evaluated once, and the
+second submission reads the first one's cells. The probe data, shared by every submission, is built
+under a lock of its own.
 """
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from pathlib import Path
 
 from crl_bench.bootstrap import mean_se
+from crl_bench.files import NamedError, atomic_write_bytes, exclusive
 
 
 @dataclass(frozen=True)
@@ -52,6 +58,10 @@ def get_suite(name: str) -> Suite:
     return SUITES[name]
 
 
+class EvaluationError(NamedError, ValueError):
+    """An evaluation that cannot go on as asked (cells of another code version); the message says the fix."""
+
+
 CELL_FILE = "cell.json"
 """What a finished cell (downstream or probe) holds; its presence is what ``evaluate`` skips on."""
 
@@ -64,20 +74,50 @@ def cell_dirs(sha256: str, suite: Suite, work: str | Path) -> list[Path]:
     return dirs + ([root / "probe"] if suite.probes else [])
 
 
-def evaluate(submission, suite: Suite, work: str | Path, progress: bool = True) -> dict[str, float]:
+STAMP_FILE = "evaluation.json"
+"""In ``<work>/<sha256>/<version>/``: the code version that computes the evaluation's cells."""
+
+
+def _check_code_version(cell_root: Path, code_version: str, finished: int) -> None:
+    """Record ``code_version`` as the evaluation's, or refuse to resume cells another version computed."""
+    stamp = cell_root / STAMP_FILE
+    before = json.loads(stamp.read_text())["code_version"] if stamp.is_file() else None
+    if before is None and finished == 0:
+        atomic_write_bytes(stamp, json.dumps({"code_version": code_version}).encode())
+    elif before != code_version:
+        raise EvaluationError(
+            f"the {finished} finished cells in {cell_root} were computed by code version {before or 'unknown'}, "
+            f"this is {code_version}: resuming them would mix two code versions in one row. Delete {cell_root} "
+            f"to evaluate again with this code, or resume with the code of {before or 'that evaluation'}")
+
+
+def evaluate(submission, suite: Suite, work: str | Path, progress: bool = True,
+             code_version: str | None = None) -> dict[str, float]:
     """Every metric of ``submission`` (a validated :class:`~crl_bench.leaderboard.validate.Submission`)
     on ``suite``: ``<task>_<metric>`` means over the seeds, ``probe_<task>`` probe primaries.
 
     Finished cells (see :func:`cell_dirs`) are read back, not run again; an unfinished downstream
-    cell resumes from its training checkpoint. Says how many were finished before it starts."""
+    cell resumes from its training checkpoint. Says how many were finished before it starts.
+    ``code_version`` (default: :func:`crl_bench.probes.data.code_version`) must be the one that
+    computed the finished cells (:class:`EvaluationError` otherwise). Waits while another process
+    evaluates the same weights on the same suite."""
+    from crl_bench.probes.data import code_version as current_code_version
+
+    code_version = code_version or current_code_version()
+    cell_root = Path(work) / submission.sha256 / suite.version
+    with exclusive(cell_root / ".lock", f"the evaluation of {submission.sha256[:16]} on suite {suite.version}"):
+        return _evaluate(submission, suite, Path(work), cell_root, progress, code_version)
+
+
+def _evaluate(submission, suite: Suite, work: Path, cell_root: Path, progress: bool,
+              code_version: str) -> dict[str, float]:
     from crl_bench.harness.downstream import run_cell
     from crl_bench.harness.evaluate import metric_keys
     from crl_bench.profiles import get_downstream_profile
 
-    work = Path(work)
-    cell_root = work / submission.sha256 / suite.version
     dirs = cell_dirs(submission.sha256, suite, work)
     finished = sum((d / CELL_FILE).is_file() for d in dirs)
+    _check_code_version(cell_root, code_version, finished)
     if finished:
         print(f"resuming the evaluation in {cell_root}: {finished} of {len(dirs)} cells finished", flush=True)
     todo = iter(dirs)  # in cell_dirs' order
@@ -101,7 +141,8 @@ def _probe(submission, suite: Suite, work: Path, cell_dir: Path) -> dict[str, fl
     data_dir = work / f"probe_data_{suite.input_size}"
 
     def get_data(size: int):
-        manifest, sets = ensure_probe_data(data_dir, size)
+        with exclusive(work / f"probe_data_{size}.lock", f"building the probe data in {data_dir}"):
+            manifest, sets = ensure_probe_data(data_dir, size)
         return data_dir, manifest, sets
 
     cell = run_probe_cell(cell_dir, "submission", 0, str(submission.path), lambda: load_encoder(submission.path)[0],
