@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from crl_bench.files import RunFileError, atomic_write_bytes
+from crl_bench.files import RunFileError, atomic_write_bytes, exclusive
 from crl_bench.il.data import Episode, episode_over, goal_observation
 from crl_bench.il.seq2seq import IMAGEGOAL_KEY
 from crl_bench.models.policy import to_image
@@ -184,18 +184,23 @@ class WalkCache:
         return [int(i) for i in indices if not self.path(i).is_file()]
 
     def ensure(self, indices: list[int], progress: bool = False) -> int:
-        """Render (in index order) the walks of ``indices`` not yet cached; returns how many."""
+        """Render (in index order) the walks of ``indices`` not yet cached; returns how many. One
+        process renders into a cache at a time (a lock file in it): another waits, then renders only
+        what is still missing."""
         self._check_key()
-        todo = sorted(set(self.missing(indices)))
-        it = todo
-        if progress and todo:
-            from tqdm import tqdm
+        if not self.missing(indices):
+            return 0
+        with exclusive(self.dir / ".lock", f"rendering the oracle walks in {self.dir}"):
+            todo = sorted(set(self.missing(indices)))
+            it = todo
+            if progress and todo:
+                from tqdm import tqdm
 
-            it = tqdm(todo, desc=f"oracle walks {self.key['task']}/{self.key['split']}", leave=False)
-        for i in it:
-            if self._env is None:
-                self._env = self.make_env()
-            self.write(i, walk_oracle(self._env, i, self.goal_key, self.max_steps))
+                it = tqdm(todo, desc=f"oracle walks {self.key['task']}/{self.key['split']}", leave=False)
+            for i in it:
+                if self._env is None:
+                    self._env = self.make_env()
+                self.write(i, walk_oracle(self._env, i, self.goal_key, self.max_steps))
         return len(todo)
 
     def write(self, index: int, walk: Walk) -> None:

@@ -1,9 +1,10 @@
 """The cache of the oracle's walks (crl_bench.il.walks): cached frames encode to the features the live
 collector computes with beta = 1, a foreign or damaged cache is a named error, a killed build is
-never read half-written and resumes."""
+never read half-written and resumes, two builders of one cache render each walk once."""
 
 import json
 import os
+import threading
 import time
 
 import numpy as np
@@ -130,6 +131,25 @@ def test_a_killed_build_is_not_read_and_resumes(tmp_path):
     episodes = encode_walks([resumed.read(i) for i in range(3)], PixelMeanEncoder(), none_action=6)
     assert [e.labels.tolist() for e in episodes] == [[1, 0], [1, 1, 0], [1, 1, 1, 0]]
     assert episodes[2].prev_actions.tolist() == [6, 1, 1, 1]
+
+
+class _SlowCorridor(FakeCorridor):
+    def step(self, action):
+        time.sleep(0.02)
+        return super().step(action)
+
+
+def test_two_builders_of_one_cache_render_each_walk_once(tmp_path):
+    before, counts = W.RENDERED["episodes"], []
+    builders = [threading.Thread(target=lambda: counts.append(_fake_cache(tmp_path, _SlowCorridor([3, 3, 3]))
+                                                            .ensure([0, 1, 2]))) for _ in range(2)]
+    for b in builders:
+        b.start()
+        time.sleep(0.05)  # the first holds the lock, rendering, when the second arrives
+    for b in builders:
+        b.join(60)
+    assert sorted(counts) == [0, 3] and W.RENDERED["episodes"] == before + 3
+    assert _fake_cache(tmp_path).missing([0, 1, 2]) == []
 
 
 def test_encode_walks_batches_across_walks():
