@@ -1,0 +1,41 @@
+#!/usr/bin/env bash
+# The paper's Table 2 at the `small` imitation profile (issue 15), plus BC rows for ObjectNav and
+# ImageNav, 3 seeds each. The pretrained encoders are the seed-0 encoders of the `small`
+# pretraining study (baselines/pretrain_small/study/<method>-s0/encoder), copied to where
+# `crl-bench run` looks for them (OUT/pretrain/<method>-small/encoder), so nothing is pretrained
+# here. Two `crl-bench run` processes at a time (one torch thread each) over disjoint methods share
+# OUT: cells are skipped when finished and resumed when killed, and the oracle walks' cache
+# (OUT/il_walks) is rendered once, under a lock. A last `crl-bench run` over every method reads the
+# finished cells back and writes each table (OUT/table2_*.{md,csv,json}).
+# Usage: bash baselines/instruction_small/study.sh [OUT]
+# NICE=N: each at that nice level; PROFILE=smoke SEEDS=1: the same grid in minutes (a check of the script).
+set -uo pipefail
+OUT=${1:-runs/instruction_small}; NICE=${NICE:-0}; PROFILE=${PROFILE:-small}; SEEDS=${SEEDS:-3}
+mkdir -p "$OUT/pretrain"
+for m in crl random rnd atc; do
+  d="$OUT/pretrain/$m-$PROFILE"
+  [ -f "$d/encoder/manifest.json" ] || { mkdir -p "$d"; cp -r "baselines/pretrain_small/study/$m-s0/encoder" "$d/"; }
+done
+runit() {  # LOG METHODS TASKS LEARNERS
+  local log=$1 t0; t0=$(date +%s); shift
+  OMP_NUM_THREADS=1 nice -n "$NICE" crl-bench run --profile "$PROFILE" --seeds "$SEEDS" --out "$OUT" \
+    --method $1 --task $2 --learner $3 >> "$OUT/$log.log" 2>&1
+  local rc=$?
+  echo "$log ($1 / $2 / $3): $(( $(date +%s) - t0 )) s, exit $rc" | tee -a "$OUT/wall.txt"
+}
+# Table 2: instruction following, BC and DAgger (the walk cache is built by the first cell to need it)
+runit lane1 "crl rnd random-agent" instruction "bc dagger" &
+runit lane2 "random atc random-init blind" instruction "bc dagger" &
+wait
+# BC rows for ObjectNav and ImageNav
+runit lane1 "crl random random-init" objectnav bc &
+runit lane2 "crl random random-init" imagenav bc &
+wait
+# the tables, from the finished cells (each call writes OUT/il_results.*: kept under its own name)
+table() {  # NAME TASKS METHODS LEARNERS
+  OMP_NUM_THREADS=1 crl-bench run --profile "$PROFILE" --seeds "$SEEDS" --out "$OUT" --task $2 --method $3 --learner $4 \
+    > "$OUT/$1.txt" 2>&1
+  for ext in md csv json; do cp "$OUT/il_results.$ext" "$OUT/$1.$ext"; done
+}
+table table2_instruction instruction "crl random rnd atc random-init blind random-agent" "bc dagger"
+table table2_bc_objectnav_imagenav "objectnav imagenav" "crl random random-init" bc
