@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from crl_bench.bootstrap import mean_se
-from crl_bench.files import NamedError, atomic_write_bytes, exclusive
+from crl_bench.files import NamedError, atomic_write_bytes, exclusive, load_json
 
 
 @dataclass(frozen=True)
@@ -81,7 +81,7 @@ STAMP_FILE = "evaluation.json"
 def _check_code_version(cell_root: Path, code_version: str, finished: int) -> None:
     """Record ``code_version`` as the evaluation's, or refuse to resume cells another version computed."""
     stamp = cell_root / STAMP_FILE
-    before = json.loads(stamp.read_text())["code_version"] if stamp.is_file() else None
+    before = load_json(stamp, f"delete {cell_root} to evaluate again")["code_version"] if stamp.is_file() else None
     if before is None and finished == 0:
         atomic_write_bytes(stamp, json.dumps({"code_version": code_version}).encode())
     elif before != code_version:
@@ -141,7 +141,7 @@ def _probe(submission, suite: Suite, work: Path, cell_dir: Path) -> dict[str, fl
     data_dir = work / f"probe_data_{suite.input_size}"
 
     def get_data(size: int):
-        with exclusive(work / f"probe_data_{size}.lock", f"building the probe data in {data_dir}"):
+        with exclusive(data_dir.with_name(data_dir.name + ".lock"), f"building the probe data in {data_dir}"):
             manifest, sets = ensure_probe_data(data_dir, size)
         return data_dir, manifest, sets
 
