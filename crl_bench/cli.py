@@ -114,7 +114,7 @@ def run(method: list[str] = ["crl"], task: list[str] = ["objectnav"],  # noqa: B
 
     Args:
         method: pretraining methods (crl, random, counts, rnd, atc, imagenet, pointnav), scratch, or all;
-            with an imitation learner also random-init, blind, random-agent (all: not the controls, nor scratch).
+            with an imitation learner also random-init, blind, random-agent (all: not the controls).
         task: imagenav, objectnav, pointnav, explore, probe, or all (the four downstream tasks; with
             --learner bc/dagger: instructionnav, objectnav, imagenav); instructionnav (alias instruction)
             needs --learner bc or dagger.

@@ -187,9 +187,8 @@ CASES = [
     ("an imitation control with the RL learner", lambda t: _cli("run", "--method", "blind", "--task", "objectnav",
                                                               "--profile", "smoke", "--out", str(t / "run")),
      "imitation-learning control"),
-    ("scratch with an imitation learner", lambda t: _cli("run", "--method", "scratch", "--task", "objectnav",
-                                                         "--learner", "bc", "--profile", "smoke", "--out",
-                                                         str(t / "run")), "use --method random-init"),
+    ("scratch with the probe task", lambda t: _cli("run", "--method", "scratch", "--task", "probe", "--profile",
+                                                   "smoke", "--out", str(t / "run")), "name a pretraining method"),
 ]
 """Running without the renderer is tested in ``tests/test_doctor.py`` (it needs a fresh process)."""
 

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The paper's Table 2 at the `small` imitation profile (issue 15), plus BC rows for ObjectNav and
-# ImageNav, 3 seeds each. The pretrained encoders are the seed-0 encoders of the `small`
+# ImageNav, 3 seeds each (scratch: its encoder trained end to end by the imitation loss). The pretrained encoders are the seed-0 encoders of the `small`
 # pretraining study (baselines/pretrain_small/study/<method>-s0/encoder), copied to where
 # `crl-bench run` looks for them (OUT/pretrain/<method>-small/encoder), so nothing is pretrained
 # here. Two `crl-bench run` processes at a time (one torch thread each) over disjoint methods share
@@ -23,10 +23,13 @@ runit() {  # LOG METHODS TASKS LEARNERS
   local rc=$?
   echo "$log ($1 / $2 / $3): $(( $(date +%s) - t0 )) s, exit $rc" | tee -a "$OUT/wall.txt"
 }
-# Table 2: instruction following, BC and DAgger (the walk cache is built by the first cell to need it)
-runit lane1 "crl rnd random-agent" instruction "bc dagger" &
-runit lane2 "random atc random-init blind" instruction "bc dagger" &
-wait
+# Table 2: instruction following, every BC row, then every DAgger row (so a study cut short has
+# whole rows of the first); the walk cache is built by the first cell to need it
+for learner in bc dagger; do
+  runit lane1 "scratch crl rnd random-agent" instruction $learner &
+  runit lane2 "random atc random-init blind" instruction $learner &
+  wait
+done
 # BC rows for ObjectNav and ImageNav
 runit lane1 "crl random random-init" objectnav bc &
 runit lane2 "crl random random-init" imagenav bc &
@@ -37,5 +40,5 @@ table() {  # NAME TASKS METHODS LEARNERS
     > "$OUT/$1.txt" 2>&1
   for ext in md csv json; do cp "$OUT/il_results.$ext" "$OUT/$1.$ext"; done
 }
-table table2_instruction instruction "crl random rnd atc random-init blind random-agent" "bc dagger"
+table table2_instruction instruction "scratch crl random rnd atc random-init blind random-agent" "bc dagger"
 table table2_bc_objectnav_imagenav "objectnav imagenav" "crl random random-init" bc

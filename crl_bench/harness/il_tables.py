@@ -16,7 +16,7 @@ import io
 import json
 from pathlib import Path
 
-from crl_bench.harness.imitation import IL_CONTROLS, NO_LEARNER, SHUFFLED
+from crl_bench.harness.imitation import IL_CONTROLS, NO_LEARNER, SCRATCH, SHUFFLED
 from crl_bench.harness.tables import _fmt, aggregate
 
 __all__ = ["IL_COLUMNS", "il_groups", "il_markdown", "il_csv", "write_il_tables"]
@@ -31,7 +31,7 @@ def _row_order(key: tuple[str, str]) -> tuple:
     learner, method = key
     base = method.removesuffix(f" ({SHUFFLED})")
     return (LEARNER_ORDER.index(learner) if learner in LEARNER_ORDER else len(LEARNER_ORDER), learner,
-            base in IL_CONTROLS, base, method != base)
+            base in IL_CONTROLS, base != SCRATCH, base, method != base)
 
 
 def il_groups(cells: list[dict]) -> dict[str, dict[tuple[str, str], dict[str, list[dict]]]]:
@@ -69,6 +69,7 @@ def il_markdown(cells: list[dict]) -> str:
                                            + [_fmt(aggs[s] or None, m) for s in splits for m in cols]) + " |")
         parts.append("\n".join(lines))
     note = (f"Mean (standard error) over {', '.join(map(str, sorted(seeds)))} seed(s); DistanceToGoal in metres. "
+            "scratch: the encoder trained end to end with the policy (every other encoder frozen). "
             "Controls: random-agent (uniform random actions), blind (visual features zeroed in training and "
             "evaluation), random-init (a frozen freshly initialised encoder), `(shuffled)` (the trained policy "
             "evaluated with each episode's instruction replaced by another episode's).")

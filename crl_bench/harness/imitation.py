@@ -5,7 +5,11 @@ holds the :class:`~crl_bench.il.trainer.ILTrainer`'s run (``checkpoint/``, ``met
 cell resumes exactly), ``policy.safetensors``, ``episodes_<split>.jsonl`` per evaluation split
 (:func:`eval_splits`) and ``cell.json`` (its metrics per split, ``train_s`` and ``wall_s``: the
 seconds of training, and of the whole cell, in the call that finished it; a cell with one is
-finished and skipped). The frozen encoder is any method's checkpoint, or one of the controls:
+finished and skipped). The frozen encoder is any method's checkpoint, or ``scratch``'s (a freshly
+initialised encoder of the pretraining profile's architecture, seeded by the cell's seed, trained
+end to end with the policy by the imitation loss: SPEC's ``scratch``, the paper's "From Scratch"
+row; its episodes keep frames instead of features, :class:`crl_bench.il.seq2seq.RawFrames`), or
+one of the controls:
 
 - ``random-init``: a frozen freshly initialised encoder of the pretraining profile's architecture
   (seeded by the cell's seed), as the probes' floor;
@@ -35,9 +39,11 @@ from crl_bench.checkpoint import CheckpointError, load_encoder, load_state
 from crl_bench.files import atomic_write_bytes, load_json
 from crl_bench.il.config import ILConfig
 
-__all__ = ["RANDOM_INIT", "BLIND", "RANDOM_AGENT", "IL_CONTROLS", "SHUFFLED", "ZeroEncoder",
+__all__ = ["SCRATCH", "RANDOM_INIT", "BLIND", "RANDOM_AGENT", "IL_CONTROLS", "SHUFFLED", "ZeroEncoder",
            "ShuffledInstructionAgent", "eval_splits", "eval_indices", "cell_dir_of", "run_il_cell"]
 
+SCRATCH = "scratch"
+"""The row whose encoder is trained end to end with the policy (not frozen)."""
 RANDOM_INIT = "random-init"
 """Control row: a frozen freshly initialised encoder."""
 BLIND = "blind"
@@ -118,10 +124,14 @@ def cell_dir_of(out: Path, method: str, task: str, learner: str, seed: int) -> P
 
 
 def cell_encoder(method: str, encoder_dir: Path | None, architecture: str, image_size: int, seed: int):
-    """(frozen encoder, description) of a cell: the checkpoint, or a control's (module docstring)."""
+    """(frozen encoder, description) of a cell: the checkpoint, or a control's (module docstring);
+    ``scratch``: (:class:`~crl_bench.il.seq2seq.RawFrames`, description): the collector keeps frames."""
+    from crl_bench.il.seq2seq import RawFrames
     from crl_bench.models.encoders import make_encoder
     from crl_bench.probes.run import random_init_encoder
 
+    if method == SCRATCH:
+        return RawFrames(), f"{architecture} trained end to end from random init, seed {seed}"
     if method == RANDOM_INIT:
         return random_init_encoder(architecture, image_size, seed), f"{architecture} random init, seed {seed}"
     if method == BLIND:
@@ -207,7 +217,7 @@ def run_il_cell(cfg: ILConfig, method: str, encoder_dir: Path | None, cell_dir: 
         method: the encoder's method, or a control of :data:`IL_CONTROLS`.
         encoder_dir: the encoder checkpoint (None for the controls).
         cell_dir: the cell's directory (:func:`cell_dir_of`).
-        architecture: the controls' encoder architecture (the pretraining profile's).
+        architecture: the encoder architecture of ``scratch`` and the controls (the pretraining profile's).
         progress: progress bars.
         walks_dir: the shared cache of the oracle's walks (:mod:`crl_bench.il.walks`) BC and DAgger's
             iteration 0 encode instead of walking the episodes again (``crl-bench run``:
@@ -240,7 +250,13 @@ def run_il_cell(cfg: ILConfig, method: str, encoder_dir: Path | None, cell_dir: 
             from crl_bench.envs.instructionnav import load_vocabulary
 
             vocab = len(load_vocabulary())
-        policy = build_policy(cfg, encoder.feature_dim, goal, vocab_size=vocab)
+        pixel_encoder = None
+        if method == SCRATCH:
+            from crl_bench.probes.run import random_init_encoder
+
+            pixel_encoder = random_init_encoder(architecture, cfg.image_size, cfg.seed).train()
+        feature_dim = (pixel_encoder or encoder).feature_dim
+        policy = build_policy(cfg, feature_dim, goal, vocab_size=vocab, pixel_encoder=pixel_encoder)
         policy_path = cell_dir / "policy.safetensors"
         if not policy_path.is_file():
             _train(cfg, policy, encoder, cell_dir, walks_dir, progress)

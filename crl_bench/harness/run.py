@@ -125,7 +125,6 @@ def run(methods: list[str], tasks: list[str], profile: str = "small", seeds: int
     from crl_bench.harness.imitation import IL_CONTROLS
 
     learners = list(learners)
-    every = methods == ["all"] or methods == "all"
     methods = expand(methods, DOWNSTREAM_METHODS + IL_CONTROLS, "method", all_means=DOWNSTREAM_METHODS)
     downstream, il_tasks, probing = split_tasks(tasks, learners)
     if downstream or probing:
@@ -134,9 +133,6 @@ def run(methods: list[str], tasks: list[str], profile: str = "small", seeds: int
             what = "is an imitation-learning control" if len(controls) == 1 else "are imitation-learning controls"
             raise ValueError(f"{', '.join(controls)} {what}: run it with --learner bc or dagger on instructionnav, "
                              "objectnav or imagenav")
-    if il_tasks and "scratch" in methods and not every:
-        raise ValueError("scratch trains its encoder end to end, which the imitation learners (frozen, cached "
-                         "features) do not: use --method random-init for a frozen untrained encoder")
     out = Path(out)
     if encoder is not None and len([m for m in methods if m not in IL_CONTROLS]) != 1:
         raise ValueError("--encoder gives one encoder: run it with a single --method")
@@ -172,7 +168,7 @@ def run(methods: list[str], tasks: list[str], profile: str = "small", seeds: int
             write_tables(cells, out)
         tables.append(markdown_table(cells))
     if il_tasks:
-        tables.append(run_imitation([m for m in methods if m != "scratch"], il_tasks,
+        tables.append(run_imitation(methods, il_tasks,
                                     [learner for learner in learners if learner != "rl"], profile, seeds, encoder,
                                     out, weights, progress, image_size, wandb, pretrain_overrides, il_overrides,
                                     il_walks))

@@ -18,7 +18,7 @@ import torch
 from crl_bench.il.seq2seq import IMAGEGOAL_KEY, INSTRUCTION_KEY, LENGTH_KEY
 from crl_bench.models.policy import to_image
 
-__all__ = ["Episode", "dagger_beta", "inflection_weights", "collect_episode", "pad_batch",
+__all__ = ["Episode", "stored", "dagger_beta", "inflection_weights", "collect_episode", "pad_batch",
            "episodes_to_state", "episodes_from_state"]
 
 
@@ -27,7 +27,8 @@ class Episode:
     """One collected episode: ``T`` steps of features and labels, and its goal."""
 
     features: torch.Tensor
-    """``(T, F)`` float32 frozen visual features of the observations the agent acted on."""
+    """``(T, F)`` float32 frozen visual features of the observations the agent acted on, or (a policy
+    with a ``pixel_encoder``: ``scratch``) their ``(T, 3, H, W)`` uint8 frames."""
     labels: torch.Tensor
     """``(T,)`` int64 the oracle's action at each step (the imitation target)."""
     prev_actions: torch.Tensor
@@ -62,6 +63,12 @@ def inflection_weights(labels: torch.Tensor, weight: float = 3.2) -> torch.Tenso
     return torch.where(changed, torch.tensor(float(weight)), torch.tensor(1.0))
 
 
+def stored(x: torch.Tensor) -> torch.Tensor:
+    """An encoder's output as episodes keep it: float32 features, or uint8 frames as they are
+    (:class:`crl_bench.il.seq2seq.RawFrames`)."""
+    return x.float() if x.is_floating_point() else x
+
+
 def goal_observation(obs: dict, goal_key: str | None) -> dict[str, torch.Tensor]:
     """The unbatched goal observation of a single env's ``obs``: the instruction's token ids and
     length, or the goal category (int64), or the goal image as rendered; ``{}`` without a goal."""
@@ -81,7 +88,7 @@ def episode_over(terminated, truncated) -> bool:
 
 def _goal_of(obs: dict, goal_key: str | None, encoder) -> dict[str, torch.Tensor]:
     if goal_key == IMAGEGOAL_KEY:  # the policy takes the goal image's frozen feature
-        return {IMAGEGOAL_KEY: encoder(to_image(obs[IMAGEGOAL_KEY]))[0].cpu()}
+        return {IMAGEGOAL_KEY: stored(encoder(to_image(obs[IMAGEGOAL_KEY]))[0].cpu())}
     return goal_observation(obs, goal_key)
 
 
@@ -92,7 +99,8 @@ def collect_episode(env, episode_index: int, encoder, policy, beta: float, rng: 
 
     Args:
         env: a ``num_envs=1`` task env on its fixed episodes (``episodes="fixed"``) with an oracle.
-        encoder: the frozen visual encoder (float ``(B, 3, H, W)`` in [0, 1] -> ``(B, F)``).
+        encoder: the frozen visual encoder (float ``(B, 3, H, W)`` in [0, 1] -> ``(B, F)``), or
+            :class:`~crl_bench.il.seq2seq.RawFrames` for a policy with a ``pixel_encoder``.
         policy: the :class:`~crl_bench.il.seq2seq.Seq2SeqPolicy` acting where the coin says so
             (unused when ``beta == 1``).
         beta: probability of executing the oracle's action at each step (else the policy's).
@@ -124,16 +132,16 @@ def collect_episode(env, episode_index: int, encoder, policy, beta: float, rng: 
         prev = action
         if episode_over(term, trunc):
             break
-    return Episode(torch.stack(feats).float(), torch.tensor(labels), torch.tensor(prevs), goal)
+    return Episode(stored(torch.stack(feats)), torch.tensor(labels), torch.tensor(prevs), goal)
 
 
 def pad_batch(episodes: list[Episode], inflection_weight: float) -> dict[str, torch.Tensor | dict]:
-    """Time-major padded tensors of a minibatch: ``features (T, B, F)``, ``labels``,
+    """Time-major padded tensors of a minibatch: ``features (T, B, F)`` (frames: ``(T, B, 3, H, W)``), ``labels``,
     ``prev_actions`` and ``weights`` ``(T, B)`` (weights 0 past each episode), ``lengths (B,)``
     and the stacked ``goal``."""
     lengths = torch.tensor([len(e) for e in episodes])
     t, b = int(lengths.max()), len(episodes)
-    feats = torch.zeros(t, b, episodes[0].features.shape[1])
+    feats = torch.zeros((t, b, *episodes[0].features.shape[1:]), dtype=episodes[0].features.dtype)
     labels = torch.zeros(t, b, dtype=torch.long)
     prevs = torch.zeros(t, b, dtype=torch.long)
     weights = torch.zeros(t, b)

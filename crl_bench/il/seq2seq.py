@@ -12,8 +12,12 @@ Architecture (VLN-CE's ``Seq2SeqNet`` with our single RGB encoder)::
 
 The visual features come from any encoder in the common format
 (:func:`crl_bench.checkpoint.load_encoder`), computed once per frame by the data collector
-(:mod:`crl_bench.il.data`), so the network here never sees pixels. Goals that do not change
-within an episode are embedded once per episode; PointNav's per-step goal is not supported.
+(:mod:`crl_bench.il.data`), so the network here never sees pixels -- except for ``scratch``
+(SPEC: the agent trained end to end): given a ``pixel_encoder``, the policy's "features" are the
+uint8 frames ``(..., 3, H, W)`` themselves (:class:`RawFrames` is the collector's encoder then),
+encoded by that trainable encoder inside the policy, so the imitation loss trains it too. Goals
+that do not change within an episode are embedded once per episode; PointNav's per-step goal is
+not supported.
 """
 
 from __future__ import annotations
@@ -22,7 +26,7 @@ import torch
 import torch.nn as nn
 from torch.nn.utils.rnn import pack_padded_sequence, pad_packed_sequence
 
-__all__ = ["Seq2SeqPolicy", "IL_GOAL_KEYS", "INSTRUCTION_KEY", "LENGTH_KEY", "IMAGEGOAL_KEY"]
+__all__ = ["Seq2SeqPolicy", "RawFrames", "IL_GOAL_KEYS", "INSTRUCTION_KEY", "LENGTH_KEY", "IMAGEGOAL_KEY"]
 
 INSTRUCTION_KEY = "instruction"
 """Observation of the instruction's token ids (0-padded)."""
@@ -32,6 +36,15 @@ IMAGEGOAL_KEY = "imagegoal"
 """Observation of ImageNav's goal image (the policy reads its frozen feature)."""
 IL_GOAL_KEYS = (INSTRUCTION_KEY, "objectgoal", IMAGEGOAL_KEY)
 """The goals the Seq2Seq agent reads (``None`` too: a blind-to-goal agent)."""
+
+
+class RawFrames(nn.Module):
+    """The data collector's "encoder" of a policy with a ``pixel_encoder`` (``scratch``): float
+    ``(B, 3, H, W)`` images in [0, 1] (:func:`crl_bench.models.policy.to_image`) back to the uint8
+    frames ``(B, 3, H, W)`` they were made from, so episodes keep frames (1 byte per value)."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return (x * 255.0).round().clamp(0, 255).to(torch.uint8)
 
 
 class Seq2SeqPolicy(nn.Module):
@@ -45,6 +58,9 @@ class Seq2SeqPolicy(nn.Module):
         num_categories: ObjectNav categories (``goal="objectgoal"``).
         hidden_size, rnn_type, visual_size, embed_size, instruction_size, action_embed_size,
         goal_embed_size: as :class:`crl_bench.il.config.ILConfig`'s fields.
+        pixel_encoder: a trainable visual encoder (``(B, 3, H, W)`` float in [0, 1] -> ``(B, feature_dim)``)
+            applied inside the policy to uint8 frames given as the features (``scratch``); None: the
+            features are a frozen encoder's, computed outside.
 
     The recurrent state is ``(layers, B, hidden)`` for a GRU, a tuple of two for an LSTM.
     """
@@ -52,7 +68,7 @@ class Seq2SeqPolicy(nn.Module):
     def __init__(self, feature_dim: int, goal: str | None, num_actions: int = 6, *, vocab_size: int = 0,
                  num_categories: int = 17, hidden_size: int = 512, rnn_type: str = "gru", visual_size: int = 256,
                  embed_size: int = 50, instruction_size: int = 128, action_embed_size: int = 32,
-                 goal_embed_size: int = 32):
+                 goal_embed_size: int = 32, pixel_encoder: nn.Module | None = None):
         super().__init__()
         if goal is not None and goal not in IL_GOAL_KEYS:
             raise ValueError(f"unknown goal {goal!r}; valid goals: {', '.join(IL_GOAL_KEYS)} or None")
@@ -60,6 +76,7 @@ class Seq2SeqPolicy(nn.Module):
             raise ValueError("an instruction policy needs vocab_size >= 2 (pad and unknown)")
         self.goal, self.num_actions, self.none_action = goal, int(num_actions), int(num_actions)
         self.hidden_size, self.rnn_type = int(hidden_size), rnn_type
+        self.pixel_encoder = pixel_encoder
         self.visual_fc = nn.Sequential(nn.Linear(feature_dim, visual_size), nn.ReLU())
         in_dim = visual_size + action_embed_size
         if goal == INSTRUCTION_KEY:
@@ -95,13 +112,29 @@ class Seq2SeqPolicy(nn.Module):
             return self.instruction_rnn(packed)[1][0][-1]  # the final hidden state (VLN-CE)
         if self.goal == "objectgoal":
             return self.goal_embed(goal["objectgoal"].long().reshape(-1))
-        return self.goal_fc(goal[IMAGEGOAL_KEY].float())
+        return self.goal_fc(self.visual(goal[IMAGEGOAL_KEY]))
+
+    def visual(self, features: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
+        """The visual features the policy reads: ``features`` as given (float), or with a
+        ``pixel_encoder``, the uint8 frames ``(*lead, 3, H, W)`` encoded to ``(*lead, F)`` -- only
+        where ``mask`` (``lead``-shaped bool) is true, zeros elsewhere (padding costs no encoding)."""
+        if self.pixel_encoder is None:
+            return features.float()
+        lead = features.shape[:-3]
+        flat = features.reshape(-1, *features.shape[-3:])
+        if mask is None:
+            return self.pixel_encoder(flat.float() / 255.0).reshape(*lead, -1)
+        keep = mask.reshape(-1)
+        encoded = self.pixel_encoder(flat[keep].float() / 255.0)
+        out = encoded.new_zeros(flat.shape[0], encoded.shape[-1])
+        out[keep] = encoded
+        return out.reshape(*lead, -1)
 
     def _inputs(self, features: torch.Tensor, goal_embedding: torch.Tensor | None,
-                prev_actions: torch.Tensor) -> torch.Tensor:
-        parts = [self.visual_fc(features.float()), self.prev_action_embed(prev_actions.long())]
+                prev_actions: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
+        parts = [self.visual_fc(self.visual(features, mask)), self.prev_action_embed(prev_actions.long())]
         if goal_embedding is not None:
-            parts.append(goal_embedding.expand(*features.shape[:-1], goal_embedding.shape[-1]))
+            parts.append(goal_embedding.expand(*prev_actions.shape, goal_embedding.shape[-1]))
         return torch.cat(parts, dim=-1)
 
     # ------------------------------------------------------------------ forward
@@ -123,13 +156,15 @@ class Seq2SeqPolicy(nn.Module):
         """Logits ``(T, B, A)`` of whole episodes (teacher forcing), each from a zero state.
 
         Args:
-            features: ``(T, B, F)`` frozen visual features, padded past each episode's length.
+            features: ``(T, B, F)`` frozen visual features (or, with a ``pixel_encoder``, ``(T, B, 3, H, W)``
+                uint8 frames), padded past each episode's length.
             goal: per-episode goal tensors (:meth:`embed_goal`).
             prev_actions: ``(T, B)`` the actions executed before each step (``none_action`` first).
             lengths: ``(B,)`` steps of each episode; logits past them are padding (the loss masks them).
         """
         g = self.embed_goal(goal)
-        x = self._inputs(features, None if g is None else g.unsqueeze(0), prev_actions)
+        mask = torch.arange(prev_actions.shape[0])[:, None] < lengths.cpu()[None, :]
+        x = self._inputs(features, None if g is None else g.unsqueeze(0), prev_actions, mask)
         packed = pack_padded_sequence(x, lengths.cpu().long(), enforce_sorted=False)
         out, _ = pad_packed_sequence(self.rnn(packed)[0], total_length=x.shape[0])
         return self.action_head(out)

@@ -36,13 +36,16 @@ Collector = Callable[[Seq2SeqPolicy, float, np.random.Generator], list[Episode]]
 """``collect(policy, beta, rng) -> episodes`` of one iteration (:func:`env_collector`, or a fake)."""
 
 
-def build_policy(cfg: ILConfig, feature_dim: int, goal: str | None, vocab_size: int = 0) -> Seq2SeqPolicy:
-    """A fresh Seq2Seq policy with ``cfg``'s sizes, its weights drawn from ``cfg.seed``."""
+def build_policy(cfg: ILConfig, feature_dim: int, goal: str | None, vocab_size: int = 0,
+                 pixel_encoder: torch.nn.Module | None = None) -> Seq2SeqPolicy:
+    """A fresh Seq2Seq policy with ``cfg``'s sizes, its weights drawn from ``cfg.seed``;
+    ``pixel_encoder``: a trainable encoder it encodes frames with (``scratch``; its own weights
+    as given), trained with it."""
     torch.manual_seed(cfg.seed)
     return Seq2SeqPolicy(feature_dim, goal, vocab_size=vocab_size, hidden_size=cfg.hidden_size,
                          rnn_type=cfg.rnn_type, visual_size=cfg.visual_size, embed_size=cfg.embed_size,
                          instruction_size=cfg.instruction_size, action_embed_size=cfg.action_embed_size,
-                         goal_embed_size=cfg.goal_embed_size)
+                         goal_embed_size=cfg.goal_embed_size, pixel_encoder=pixel_encoder)
 
 
 def env_collector(env, encoder, episode_indices: list[int], max_steps: int, seed: int = 0,

@@ -37,7 +37,7 @@ import numpy as np
 import torch
 
 from crl_bench.files import RunFileError, atomic_write_bytes, exclusive
-from crl_bench.il.data import Episode, episode_over, goal_observation
+from crl_bench.il.data import Episode, episode_over, goal_observation, stored
 from crl_bench.il.seq2seq import IMAGEGOAL_KEY
 from crl_bench.models.policy import to_image
 
@@ -250,10 +250,11 @@ def _key_diff(found: dict, expected: dict) -> str:
 @torch.no_grad()
 def encode_walks(walks: list[Walk], encoder, none_action: int, batch_frames: int = 256) -> list[Episode]:
     """The imitation episodes of ``walks``: their frames (and image goals) encoded by the frozen
-    ``encoder`` ``batch_frames`` at a time, the labels and previous actions as walked."""
+    ``encoder`` ``batch_frames`` at a time (:class:`~crl_bench.il.seq2seq.RawFrames`: kept as uint8
+    frames), the labels and previous actions as walked."""
     frames = [w.frames for w in walks] + [w.goal[IMAGEGOAL_KEY][None] for w in walks if IMAGEGOAL_KEY in w.goal]
     flat = np.concatenate(frames) if frames else np.zeros((0, 1, 1, 3), np.uint8)
-    feats = torch.cat([encoder(to_image(torch.from_numpy(flat[s:s + batch_frames]))).float().cpu()
+    feats = torch.cat([stored(encoder(to_image(torch.from_numpy(flat[s:s + batch_frames]))).cpu())
                        for s in range(0, len(flat), batch_frames)]) if len(flat) else torch.zeros(0, 0)
     out, start = [], 0
     n_frames = sum(len(w.frames) for w in walks)

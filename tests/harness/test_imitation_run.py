@@ -93,9 +93,6 @@ def test_task_alias_and_learner_tasks():
 def test_controls_need_an_imitation_learner(tmp_path, capsys):
     assert main(["run", "--method", "blind", "--task", "objectnav", "--profile", "smoke", "--out", str(tmp_path)]) == 2
     assert "imitation-learning control" in capsys.readouterr().err
-    assert main(["run", "--method", "scratch", "--task", "objectnav", "--learner", "bc", "--profile", "smoke",
-                 "--out", str(tmp_path)]) == 2
-    assert "random-init" in capsys.readouterr().err
 
 
 def test_blind_encoder_and_shuffled_instructions():
@@ -133,3 +130,22 @@ def test_dagger_on_objectnav_with_random_init(tmp_path):
     assert data["config"]["eval_max_distance"] == get_downstream_profile("smoke", "objectnav").eval_max_distance
     logs = (cell / "metrics.csv").read_text().splitlines()
     assert [line.split(",")[:4] for line in logs[1:]] == [["0", "0", "1.0", "2"], ["1", "0", "0.75", "4"]]
+
+
+def test_scratch_trains_its_encoder_end_to_end(tmp_path):
+    """scratch (the paper's "From Scratch" row): DAgger on ImageNav trains a fresh encoder inside the
+    policy, through the cached walks (BC's iteration 0) and live collection, the goal image too."""
+    from crl_bench.checkpoint import load_state
+    from crl_bench.harness.run import run
+    from crl_bench.probes.run import random_init_encoder
+
+    table = run(["scratch"], ["imagenav"], profile="smoke", out=tmp_path, progress=False, learners=("dagger",))
+    assert "| dagger | scratch |" in table
+    cell = tmp_path / "cells" / "scratch" / "imagenav-dagger" / "seed0"
+    data = json.loads((cell / "cell.json").read_text())
+    assert data["encoder"] == "small_cnn trained end to end from random init, seed 0"
+    weights = load_state(cell / "policy.safetensors")[0]["policy"]
+    trained = {k.removeprefix("pixel_encoder."): v for k, v in weights.items() if k.startswith("pixel_encoder.")}
+    init = random_init_encoder("small_cnn", 64, 0).state_dict()
+    assert set(trained) == set(init)
+    assert any(not torch.equal(trained[k], init[k]) for k in init)  # the imitation loss moved it

@@ -78,3 +78,17 @@ def test_pad_batch_and_state_round_trip():
     for a, c in zip(eps, back):
         assert torch.equal(a.features, c.features) and torch.equal(a.labels, c.labels)
         assert torch.equal(a.prev_actions, c.prev_actions) and torch.equal(a.goal["instruction"], c.goal["instruction"])
+
+
+def test_raw_frames_episodes_keep_uint8_frames():
+    """scratch's collector keeps each step's frame (uint8, channels first) instead of a feature."""
+    from crl_bench.il.seq2seq import RawFrames
+
+    env = FakeCorridor([1, 3])
+    eps = [collect_episode(env, k, RawFrames(), _policy(), 1.0, np.random.default_rng(0)) for k in (0, 1)]
+    assert eps[0].features.dtype == torch.uint8 and eps[0].features.shape == (2, 3, 4, 4)
+    assert eps[1].features[:, 0, 0, 0].tolist() == [0, 20, 40, 60]  # the corridor's frame at each position
+    b = pad_batch(eps, 3.2)
+    assert b["features"].dtype == torch.uint8 and b["features"].shape == (4, 2, 3, 4, 4)
+    back = episodes_from_state(episodes_to_state(eps))
+    assert all(torch.equal(a.features, c.features) for a, c in zip(eps, back))

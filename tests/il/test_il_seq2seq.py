@@ -47,3 +47,39 @@ def test_bad_arguments_are_named():
         Seq2SeqPolicy(5, "instruction")
     with pytest.raises(ValueError, match="rnn_type"):
         Seq2SeqPolicy(5, None, rnn_type="transformer")
+
+
+def test_pixel_encoder_is_trained_end_to_end_and_skips_padding():
+    """scratch: the policy encodes uint8 frames itself; stepping equals the sequence, padding frames
+    are never encoded, the imitation loss reaches the encoder, RawFrames inverts to_image exactly."""
+    from crl_bench.il.seq2seq import RawFrames
+    from crl_bench.models.encoders import make_encoder
+    from crl_bench.models.policy import to_image
+
+    torch.manual_seed(0)
+    frames = torch.randint(0, 256, (4, 16, 16, 3), dtype=torch.uint8)
+    assert torch.equal(RawFrames()(to_image(frames)), frames.permute(0, 3, 1, 2))
+    enc = make_encoder("small_cnn", 36)
+    p = Seq2SeqPolicy(enc.feature_dim, "imagegoal", hidden_size=16, visual_size=8, pixel_encoder=enc)
+    t, b = 5, 3
+    feats = torch.randint(0, 256, (t, b, 3, 36, 36), dtype=torch.uint8)
+    prev = torch.randint(0, 6, (t, b))
+    prev[0] = p.none_action
+    lengths = torch.tensor([5, 2, 4])
+    goal_in = {"imagegoal": torch.randint(0, 256, (b, 3, 36, 36), dtype=torch.uint8)}
+    seen = []
+    hook = enc.register_forward_hook(lambda m, i, o: seen.append(i[0].shape[0]))
+    seq = p(feats, goal_in, prev, lengths)
+    hook.remove()
+    assert seen == [b, int(lengths.sum())]  # the goal images, then only the real steps' frames
+    junk = feats.clone()
+    junk[2:, 1] = 7  # episode 1 has 2 steps: frames past them must not matter
+    assert torch.allclose(p(junk, goal_in, prev, lengths)[:, 1][:2], seq[:, 1][:2])
+    g = p.embed_goal(goal_in)
+    state = p.initial_state(b)
+    for k in range(t):
+        logits, state = p.step(feats[k], g, prev[k], state)
+        assert torch.allclose(logits[lengths > k], seq[k][lengths > k], atol=1e-5)
+    seq.sum().backward()
+    assert enc.fc.weight.grad is not None and enc.fc.weight.grad.abs().sum() > 0
+    assert any(n.startswith("pixel_encoder.") for n in p.state_dict())
