@@ -5,8 +5,10 @@ One table per task; rows are (learner, method), the controls included (``random-
 instructions), column groups are the evaluation splits (InstructionNav: ``val_seen`` and
 ``val_unseen``) with SPL, Success, nDTW, SDTW, OracleSuccess and DistanceToGoal (ObjectNav and
 ImageNav: SPL, SoftSPL, Success, DistanceToGoal), each entry ``mean (standard error)`` over seeds
-(:func:`crl_bench.harness.tables.aggregate`). Written as ``il_results.{md,csv,json}`` beside the RL
-tables' ``results.*``.
+(:func:`crl_bench.harness.tables.aggregate`). A second table, :func:`il_gaps`, answers "do the words
+and the pixels matter?": each trained row minus its controls (its own policies with shuffled
+instructions, paired by seed; the same learner's ``blind`` row, standard errors combined). Written
+as ``il_results.{md,csv,json}`` beside the RL tables' ``results.*``.
 """
 
 from __future__ import annotations
@@ -16,15 +18,19 @@ import io
 import json
 from pathlib import Path
 
-from crl_bench.harness.imitation import IL_CONTROLS, NO_LEARNER, SCRATCH, SHUFFLED
+from crl_bench.bootstrap import mean_se
+from crl_bench.harness.imitation import BLIND, IL_CONTROLS, NO_LEARNER, SCRATCH, SHUFFLED
 from crl_bench.harness.tables import _fmt, aggregate
 
-__all__ = ["IL_COLUMNS", "il_groups", "il_markdown", "il_csv", "write_il_tables"]
+__all__ = ["IL_COLUMNS", "GAP_METRICS", "il_groups", "il_gaps", "gaps_markdown", "il_markdown", "il_csv",
+           "write_il_tables"]
 
 IL_COLUMNS = {"spl": "SPL", "softspl": "SoftSPL", "success": "Success", "ndtw": "nDTW", "sdtw": "SDTW",
               "oracle_success": "OracleSuccess", "distance_to_goal": "DistanceToGoal"}
 """The table's metrics, in column order, and their headers (each shown where the cells have it)."""
 LEARNER_ORDER = (NO_LEARNER, "bc", "dagger")
+GAP_METRICS = ("spl", "success", "ndtw")
+"""The metrics of the gaps to the controls (each where the cells have it)."""
 
 
 def _row_order(key: tuple[str, str]) -> tuple:
@@ -55,6 +61,59 @@ def _layout(groups: dict) -> tuple[list, list[str], list[str]]:
     return rows, splits, [m for m in IL_COLUMNS if m in have]
 
 
+def il_gaps(cells: list[dict]) -> dict[str, dict[str, dict[str, float]]]:
+    """``{"task/learner/method/split/control": {metric: {mean, se, n}}}``: each trained row minus
+    ``shuffled`` (the per-seed differences of each cell's two evaluations) and minus ``blind`` (the
+    difference of the two rows' means, ``se`` the root of the sum of their squared standard errors,
+    NaN when either has one seed; ``n`` the fewer seeds) over :data:`GAP_METRICS`."""
+    by_row: dict = {}
+    for c in cells:
+        by_row.setdefault((c["task"], c["learner"], c["method"]), []).append(c)
+    out: dict = {}
+    for (task, learner, method), group in sorted(by_row.items()):
+        if method in IL_CONTROLS:
+            continue
+        blind = by_row.get((task, learner, BLIND), [])
+        for split in sorted({s for c in group for s in c["splits"]}):
+            mine = [c["splits"][split] for c in group if split in c["splits"]]
+            paired = [(c["splits"][split], c[SHUFFLED][split]) for c in group
+                      if split in c["splits"] and split in c.get(SHUFFLED, {})]
+            base = [c["splits"][split] for c in blind if split in c["splits"]]
+            for control, gap in ((SHUFFLED, _paired_gap(paired)), (BLIND, _unpaired_gap(mine, base))):
+                if gap:
+                    out[f"{task}/{learner}/{method}/{split}/{control}"] = gap
+    return out
+
+
+def _paired_gap(pairs: list[tuple[dict, dict]]) -> dict:
+    return {m: mean_se([a[m] - b[m] for a, b in pairs]) for m in GAP_METRICS
+            if pairs and all(m in a and m in b for a, b in pairs)}
+
+
+def _unpaired_gap(mine: list[dict], base: list[dict]) -> dict:
+    a, b = aggregate(mine, GAP_METRICS), aggregate(base, GAP_METRICS)
+    return {m: {"mean": a[m]["mean"] - b[m]["mean"], "se": (a[m]["se"] ** 2 + b[m]["se"] ** 2) ** 0.5,
+                "n": min(a[m]["n"], b[m]["n"])} for m in GAP_METRICS if m in a and m in b}
+
+
+def gaps_markdown(gaps: dict) -> str:
+    """:func:`il_gaps` as a Markdown table (one row per task, learner, method and split)."""
+    if not gaps:
+        return ""
+    rows = sorted({k.rsplit("/", 1)[0] for k in gaps},
+                  key=lambda k: (k.split("/")[0], _row_order((k.split("/")[1], k.split("/")[2])), k.split("/")[3]))
+    cols = [(c, m) for c in (SHUFFLED, BLIND) for m in GAP_METRICS if any(k.endswith("/" + c) and m in v
+                                                                         for k, v in gaps.items())]
+    lines = ["**Gaps to the controls** (the row minus the control: `shuffled`, its own policies evaluated with "
+             "shuffled instructions, paired by seed; `blind`, the same learner's blind row, standard errors "
+             "combined)", "", "| task | learner | method | split | " + " | ".join(
+                 f"{IL_COLUMNS[m]} - {c}" for c, m in cols) + " |", "|" + "---|" * (4 + len(cols))]
+    for r in rows:
+        cells = [_fmt(gaps.get(f"{r}/{c}"), m) for c, m in cols]
+        lines.append("| " + " | ".join(r.split("/") + cells) + " |")
+    return "\n".join(lines)
+
+
 def il_markdown(cells: list[dict]) -> str:
     """Table 2 as Markdown, one table per task, with a note on the rows."""
     parts, seeds = [], set()
@@ -73,7 +132,8 @@ def il_markdown(cells: list[dict]) -> str:
             "Controls: random-agent (uniform random actions), blind (visual features zeroed in training and "
             "evaluation), random-init (a frozen freshly initialised encoder), `(shuffled)` (the trained policy "
             "evaluated with each episode's instruction replaced by another episode's).")
-    return "\n\n".join(parts + [note])
+    gaps = gaps_markdown(il_gaps(cells))
+    return "\n\n".join(parts + [note] + ([gaps] if gaps else []))
 
 
 def il_csv(cells: list[dict]) -> str:
@@ -97,7 +157,7 @@ def il_csv(cells: list[dict]) -> str:
 
 def write_il_tables(cells: list[dict], out_dir: Path) -> dict[str, Path]:
     """``il_results.md``, ``il_results.csv`` and ``il_results.json`` (``{"task/learner/method/split":
-    {metric: {mean, se, n}}}``) in ``out_dir``."""
+    {metric: {mean, se, n}}}``, and :func:`il_gaps` under ``gaps/``) in ``out_dir``."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = {k: out_dir / f"il_results.{k}" for k in ("md", "csv", "json")}
@@ -106,5 +166,6 @@ def write_il_tables(cells: list[dict], out_dir: Path) -> dict[str, Path]:
     data = {f"{task}/{learner}/{row}/{split}": aggregate(ms, tuple(IL_COLUMNS))
             for task, groups in sorted(il_groups(cells).items())
             for (learner, row), by_split in groups.items() for split, ms in sorted(by_split.items())}
+    data.update({f"gaps/{k}": v for k, v in il_gaps(cells).items()})
     paths["json"].write_text(json.dumps(data, indent=2))
     return paths

@@ -28,7 +28,7 @@ CELLS = [_cell("crl", 0, 0.2, shuffled=0.0), _cell("crl", 1, 0.4, shuffled=0.1),
 
 def test_rows_columns_and_mean_se():
     md = il_markdown(CELLS)
-    lines = [line for line in md.splitlines() if line.startswith("| ")]
+    lines = [line for line in md.split("**Gaps")[0].splitlines() if line.startswith("| ")]
     header = lines[0]
     assert header.startswith("| learner | method | val_seen SPL | val_seen Success | val_seen nDTW")
     assert "val_unseen SDTW" in header and "val_unseen OracleSuccess" in header and "PathLength" not in header
@@ -55,3 +55,25 @@ def test_csv_and_json(tmp_path):
     data = json.loads(paths["json"].read_text())
     assert data["instructionnav/bc/crl/val_unseen"]["ndtw"]["mean"] == pytest.approx(0.5)
     assert paths["md"].read_text().startswith("**instructionnav**")
+
+
+def test_gaps_to_the_controls():
+    """Trained minus shuffled is paired per seed (the same cells); minus blind combines the rows' SEs;
+    scratch sorts first among the encoders, the controls after them."""
+    from crl_bench.harness.il_tables import il_gaps
+
+    gaps = il_gaps(CELLS)
+    shuffled = gaps["instructionnav/bc/crl/val_unseen/shuffled"]["spl"]
+    assert shuffled["mean"] == pytest.approx(0.25) and shuffled["se"] == pytest.approx(0.05)  # 0.2, 0.3
+    blind = gaps["instructionnav/bc/crl/val_unseen/blind"]["spl"]
+    assert blind["mean"] == pytest.approx(0.3 - 0.05) and blind["n"] == 1
+    assert blind["se"] != blind["se"]  # one blind seed: no standard error
+    assert "instructionnav/dagger/crl/val_unseen/blind" not in gaps  # no dagger blind row
+    assert not any(k.startswith("instructionnav/bc/blind/") for k in gaps)
+    md = il_markdown(CELLS + [_cell("scratch", 0, 0.1, shuffled=0.0)])
+    assert "**Gaps to the controls**" in md and "| SPL - shuffled |" in md
+    rows = [tuple(c.strip() for c in line.split("|")[1:3]) for line in md.split("**Gaps")[0].splitlines()
+            if line.startswith("| ") and "learner" not in line]
+    assert rows.index(("bc", "scratch")) < rows.index(("bc", "crl")) < rows.index(("bc", "blind"))
+    gap_row = next(line for line in md.splitlines() if line.startswith("| instructionnav | bc | crl | val_unseen |"))
+    assert "0.250 (0.050)" in gap_row
