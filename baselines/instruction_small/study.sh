@@ -1,17 +1,19 @@
 #!/usr/bin/env bash
 # The paper's Table 2 at the `small` imitation profile (issue 15), plus BC rows for ObjectNav and
-# ImageNav, 3 seeds each (scratch: its encoder trained end to end by the imitation loss). The pretrained encoders are the seed-0 encoders of the `small`
-# pretraining study (baselines/pretrain_small/study/<method>-s0/encoder), copied to where
-# `crl-bench run` looks for them (OUT/pretrain/<method>-small/encoder), so nothing is pretrained
-# here. Two `crl-bench run` processes at a time (one torch thread each) over disjoint methods share
+# ImageNav, 3 seeds each (scratch: its encoder trained end to end by the imitation loss). The
+# pretrained encoders are the seed-0 encoders of the `small` pretraining study
+# (baselines/pretrain_small/study/<method>-s0/encoder), copied to where `crl-bench run` looks for
+# them (OUT/pretrain/<method>-small/encoder), so nothing is pretrained here. Two `crl-bench run` processes at a time (one torch thread each) over disjoint methods share
 # OUT: cells are skipped when finished and resumed when killed, and the oracle walks' cache
 # (OUT/il_walks) is rendered once, under a lock. A last `crl-bench run` over every method reads the
 # finished cells back and writes each table (OUT/table2_*.{md,csv,json}).
-# Usage: bash baselines/instruction_small/study.sh [OUT]
+# Usage: bash baselines/instruction_small/study.sh [OUT]; then collect.sh [OUT] keeps the finished cells.
 # NICE=N: each at that nice level; PROFILE=smoke SEEDS=1: the same grid in minutes (a check of the script).
 set -uo pipefail
 OUT=${1:-runs/instruction_small}; NICE=${NICE:-0}; PROFILE=${PROFILE:-small}; SEEDS=${SEEDS:-3}
 mkdir -p "$OUT/pretrain"
+# the finished cells kept in the repository (collect.sh) are not run again
+[ -d baselines/instruction_small/study/cells ] && cp -rn baselines/instruction_small/study/cells "$OUT/"
 for m in crl random rnd atc; do
   d="$OUT/pretrain/$m-$PROFILE"
   [ -f "$d/encoder/manifest.json" ] || { mkdir -p "$d"; cp -r "baselines/pretrain_small/study/$m-s0/encoder" "$d/"; }
