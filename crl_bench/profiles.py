@@ -375,28 +375,21 @@ IL_PROFILES: dict[str, ILConfig] = {
         eval_episodes=2, seeds=1,
     ),
     "small": ILConfig(
-        image_size=64, hidden_size=256, epochs=4, batch_size=5, iterations=3, episodes_per_iteration=None,
+        image_size=64, hidden_size=256, batch_size=5, iterations=3, episodes_per_iteration=None,
         max_episode_steps=150, eval_episodes=25, seeds=3,
     ),
     "paper": ILConfig(),
 }
 """Imitation-learning scale profiles (``crl-bench run --learner bc|dagger``). ``small``: a BC cell
-imitates the oracle on all 1000 ``train`` episodes (as VLN-CE), trains VLN-CE's 4 epochs of
-minibatch 5 at its learning rate, and evaluates 25 episodes of each split with at most 150 steps
-(InstructionNav's reference walks are at most 96 positions), twice with the shuffled control;
-DAgger's cell: 3 iterations of 60 episodes each (:data:`IL_LEARNER_OVERRIDES`; VLN-CE: 10 of 5000).
-BC, and DAgger's iteration 0, encode the sweep's cached oracle walks (:mod:`crl_bench.il.walks`,
-``<out>/il_walks``) instead of walking them. Measured on the 2-core CPU while a pretraining study
-held it (load average 3-5, the jobs at nice 10; InstructionNav, random-init encoder): rendering the
-cache of all 1000 walks (48,613 frames, 574 MB) took 755 s of CPU time (~30 min of wall time, in
-four parts), once per sweep and task; with the cache, a cell's training (encoding 48,613 frames and
-4 epochs) took 189 s of CPU time, 254 s of wall time (100 episodes: 24 s of CPU time per 100); its
-evaluation, ~180 s of CPU time and 13 min of wall time under that load (measured in a 100-episode
-cached cell: 205 s of CPU time, 14 min 38 s of wall time in all; the uncached 100-episode cell took
-3 min 44 s of CPU time, 23 min 50 s of wall time). So a 1000-episode BC cell needs ~6 min of CPU
-time (what it needs on a quiet machine; its wall time under the study's load is ~17 min, most of it
-the evaluation) -- not yet measured as one cell. DAgger's cell, measured before the cache (live
-iteration 0): 26 min 8 s of wall time, ~5 min 35 s of CPU time. ``paper`` is VLN-CE's settings
+imitates the oracle on all 1000 ``train`` episodes (as VLN-CE) for VLN-CE's 15 epochs (DAgger: 4
+per iteration; :data:`crl_bench.il.config.VLNCE_EPOCHS`) of minibatch 5 at its learning rate, and
+evaluates 25 episodes of each split with at most 150 steps (InstructionNav's reference walks are at
+most 96 positions), twice with the shuffled control; DAgger's cell: 3 iterations of 60 episodes
+each (:data:`IL_LEARNER_OVERRIDES`; VLN-CE: 10 of 5000). BC, and DAgger's iteration 0, encode the
+sweep's cached oracle walks (:mod:`crl_bench.il.walks`, ``<out>/il_walks``) instead of walking
+them: rendering InstructionNav's 1000 walks (48,613 frames, 574 MB) took ~7 min of wall time, once
+per sweep and task (2026-12-17, 2-core CPU, nothing else running). Each cell's time:
+``baselines/instruction_small/README.md``. ``paper`` is VLN-CE's settings
 (:class:`crl_bench.il.config.ILConfig`'s defaults)."""
 IL_LEARNER_OVERRIDES: dict[str, dict[str, dict]] = {
     "small": {"dagger": {"episodes_per_iteration": 60}},

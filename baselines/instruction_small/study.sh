@@ -3,8 +3,8 @@
 # ImageNav, 3 seeds each (scratch: its encoder trained end to end by the imitation loss). The
 # pretrained encoders are the seed-0 encoders of the `small` pretraining study
 # (baselines/pretrain_small/study/<method>-s0/encoder), copied to where `crl-bench run` looks for
-# them (OUT/pretrain/<method>-small/encoder), so nothing is pretrained here. Two `crl-bench run` processes at a time (one torch thread each) over disjoint methods share
-# OUT: cells are skipped when finished and resumed when killed, and the oracle walks' cache
+# them (OUT/pretrain/<method>-small/encoder), so nothing is pretrained here. Two `crl-bench run`
+# processes at a time (one torch thread each) over disjoint methods share OUT: cells are skipped when finished and resumed when killed, and the oracle walks' cache
 # (OUT/il_walks) is rendered once, under a lock. A last `crl-bench run` over every method reads the
 # finished cells back and writes each table (OUT/table2_*.{md,csv,json}).
 # Usage: bash baselines/instruction_small/study.sh [OUT]; then collect.sh [OUT] keeps the finished cells.
@@ -28,8 +28,8 @@ runit() {  # LOG METHODS TASKS LEARNERS
 # Table 2: instruction following, every BC row, then every DAgger row (so a study cut short has
 # whole rows of the first); the walk cache is built by the first cell to need it
 for learner in bc dagger; do
-  runit lane1 "scratch crl rnd random-agent" instruction $learner &
-  runit lane2 "random atc random-init blind" instruction $learner &
+  runit lane1 "random-agent crl rnd scratch" instruction $learner &
+  runit lane2 "random-init random atc blind" instruction $learner &
   wait
 done
 # BC rows for ObjectNav and ImageNav

@@ -9,6 +9,9 @@ IL_TASKS = ("instructionnav", "objectnav", "imagenav")
 """Tasks the imitation learners train on (their goal is fixed per episode: :data:`IL_GOAL_KEYS`)."""
 IL_LEARNERS = ("bc", "dagger")
 """The imitation learners."""
+VLNCE_EPOCHS = {"bc": 15, "dagger": 4}
+"""VLN-CE's ``IL.epochs`` per learner: 15 for teacher forcing (``vlnce_baselines/config/r2r_baselines/
+seq2seq.yaml``), 4 per DAgger iteration (``seq2seq_da.yaml``)."""
 
 
 @dataclass
@@ -29,8 +32,9 @@ class ILConfig:
     """Training episodes collected per iteration (None: the whole fixed ``train`` set; VLN-CE 5000).
     Iteration ``i`` walks a draw of that many distinct ``train`` episodes seeded by ``(seed, i)``
     (:func:`crl_bench.il.trainer.env_collector`), so DAgger's iterations see different episodes."""
-    epochs: int = 4
-    """Passes over the aggregated data per iteration (VLN-CE: 4)."""
+    epochs: int | None = None
+    """Passes over the aggregated data per iteration; None: VLN-CE's for the learner
+    (:data:`VLNCE_EPOCHS`)."""
     batch_size: int = 5
     """Episodes per minibatch (VLN-CE: 5)."""
     lr: float = 2.5e-4
@@ -76,13 +80,20 @@ class ILConfig:
             raise ValueError(f"episodes_per_iteration must be >= 1 or None, got {self.episodes_per_iteration}")
         if self.eval_episodes is not None and self.eval_episodes < 1:
             raise ValueError(f"eval_episodes must be >= 1 or None, got {self.eval_episodes}")
-        for name in ("iterations", "epochs", "batch_size", "max_episode_steps", "image_size", "seeds"):
+        if self.epochs is not None and self.epochs < 1:
+            raise ValueError(f"epochs must be >= 1 or None, got {self.epochs}")
+        for name in ("iterations", "batch_size", "max_episode_steps", "image_size", "seeds"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
 
     def replace(self, **changes) -> ILConfig:
         """A copy with ``changes`` (validated again)."""
         return dataclasses.replace(self, **changes)
+
+    @property
+    def num_epochs(self) -> int:
+        """Epochs actually run per iteration: ``epochs``, or VLN-CE's for the learner."""
+        return self.epochs if self.epochs is not None else VLNCE_EPOCHS[self.learner]
 
     @property
     def num_iterations(self) -> int:

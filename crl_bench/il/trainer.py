@@ -4,7 +4,7 @@ One loop serves both learners (:class:`crl_bench.il.config.ILConfig`): iteration
 episodes with the oracle's action executed with probability ``beta_i`` (:func:`dagger_beta`; BC
 runs the single iteration ``beta = 1``: teacher forcing), labels every step with the oracle's
 action, appends them to the data of all earlier iterations (DAgger's aggregation) and trains
-``epochs`` passes over the whole aggregate with inflection-weighted cross-entropy, continuing
+``num_epochs`` passes over the whole aggregate with inflection-weighted cross-entropy, continuing
 from the previous iteration's weights (as VLN-CE).
 
 Checkpoints (``run_dir/checkpoint/state.safetensors``, atomic, :func:`crl_bench.checkpoint.save_state`)
@@ -139,7 +139,7 @@ class ILTrainer:
                 self.episodes.extend(self.collect(self.policy, beta, rng))
                 self.collected = True
                 self._save()
-            while self.epoch < self.cfg.epochs:
+            while self.epoch < self.cfg.num_epochs:
                 if stop_after is not None and len(logs) >= stop_after:
                     return logs
                 logs.append(self._train_epoch(beta))

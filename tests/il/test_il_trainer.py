@@ -94,3 +94,18 @@ def test_episodes_per_iteration_draws_distinct_episodes():
     assert len(lengths[0]) == 3 and len(set(lengths[0])) == 3  # distinct episodes (lengths follow distances)
     assert lengths[0] == lengths[1] and lengths[0] == sorted(lengths[0])  # seeded, walked in index order
     assert lengths[2] != lengths[0]  # another iteration draws others
+
+
+def test_epochs_default_to_vlnce_per_learner(tmp_path):
+    """VLN-CE trains teacher forcing for 15 epochs (seq2seq.yaml) and each DAgger iteration for 4
+    (seq2seq_da.yaml); ``epochs`` overrides both, and the trainer runs that many."""
+    from crl_bench.profiles import get_il_profile
+
+    assert ILConfig(learner="bc").num_epochs == 15 and ILConfig(learner="dagger").num_epochs == 4
+    assert ILConfig(learner="bc", epochs=2).num_epochs == 2
+    assert get_il_profile("small", "instructionnav", "bc").num_epochs == 15
+    assert get_il_profile("small", "instructionnav", "dagger").num_epochs == 4
+    logs = _trainer(_cfg(learner="bc", epochs=None), tmp_path).train()
+    assert [r["epoch"] for r in logs] == list(range(15))
+    with pytest.raises(ValueError, match="epochs"):
+        ILConfig(epochs=0)
