@@ -4,8 +4,9 @@
 # pretrained encoders are the seed-0 encoders of the `small` pretraining study
 # (baselines/pretrain_small/study/<method>-s0/encoder), copied to where `crl-bench run` looks for
 # them (OUT/pretrain/<method>-small/encoder), so nothing is pretrained here. Two `crl-bench run`
-# processes at a time (one torch thread each) over disjoint methods share OUT: cells are skipped when finished and resumed when killed, and the oracle walks' cache
-# (OUT/il_walks) is rendered once, under a lock. A last `crl-bench run` over every method reads the
+# processes at a time (one torch thread each) over disjoint methods share OUT: cells are skipped
+# when finished and resumed when killed, and the oracle walks' cache (OUT/il_walks) is rendered
+# once, under a lock. A last `crl-bench run` over every method reads the
 # finished cells back and writes each table (OUT/table2_*.{md,csv,json}).
 # Usage: bash baselines/instruction_small/study.sh [OUT]; then collect.sh [OUT] keeps the finished cells.
 # NICE=N: each at that nice level; PROFILE=smoke SEEDS=1: the same grid in minutes (a check of the script).
@@ -25,16 +26,16 @@ runit() {  # LOG METHODS TASKS LEARNERS
   local rc=$?
   echo "$log ($1 / $2 / $3): $(( $(date +%s) - t0 )) s, exit $rc" | tee -a "$OUT/wall.txt"
 }
-# Table 2: instruction following, every BC row, then every DAgger row (so a study cut short has
-# whole rows of the first); the walk cache is built by the first cell to need it
-for learner in bc dagger; do
-  runit lane1 "random-agent crl rnd scratch" instruction $learner &
-  runit lane2 "random-init random atc blind" instruction $learner &
-  wait
-done
-# BC rows for ObjectNav and ImageNav
-runit lane1 "crl random random-init" objectnav bc &
-runit lane2 "crl random random-init" imagenav bc &
+# Two lanes, each in order: Table 2's BC rows (instruction following), its DAgger rows, then the
+# BC rows of ObjectNav (lane 1) or ImageNav (lane 2). The walk caches are built by the first cell
+# to need them.
+lane() {  # LOG METHODS OTHER_TASK
+  runit "$1" "$2" instruction bc
+  runit "$1" "${2/random-agent /}" instruction dagger
+  runit "$1" "crl random random-init" "$3" bc
+}
+lane lane1 "random-agent crl scratch" objectnav &
+lane lane2 "random-init random atc rnd blind" imagenav &
 wait
 # the tables, from the finished cells (each call writes OUT/il_results.*: kept under its own name)
 table() {  # NAME TASKS METHODS LEARNERS
