@@ -52,6 +52,11 @@ class ILConfig:
     and ImageNav take their downstream profile's: :func:`crl_bench.profiles.get_il_profile`)."""
     seeds: int = 3
     """Seeds (independently trained policies) per (method, task, learner) cell of ``crl-bench run``."""
+    normalize_features: bool = True
+    """Standardise the frozen visual features per dimension with the statistics of the first
+    iteration's training data before the policy's trainable layer
+    (:meth:`crl_bench.il.seq2seq.Seq2SeqPolicy.set_feature_stats`; as linear probes do). VLN-CE
+    (ImageNet ResNet features, all on one scale) has no such step: False is its setting."""
     hidden_size: int = 512
     """Recurrent policy's state size (VLN-CE Seq2Seq: 512)."""
     rnn_type: str = "gru"

@@ -12,7 +12,8 @@ Architecture (VLN-CE's ``Seq2SeqNet`` with our single RGB encoder)::
 
 The visual features come from any encoder in the common format
 (:func:`crl_bench.checkpoint.load_encoder`), computed once per frame by the data collector
-(:mod:`crl_bench.il.data`), so the network here never sees pixels -- except for ``scratch``
+(:mod:`crl_bench.il.data`) and standardised with the training data's statistics
+(:meth:`Seq2SeqPolicy.set_feature_stats`), so the network here never sees pixels -- except for ``scratch``
 (SPEC: the agent trained end to end): given a ``pixel_encoder``, the policy's "features" are the
 uint8 frames ``(..., 3, H, W)`` themselves (:class:`RawFrames` is the collector's encoder then),
 encoded by that trainable encoder inside the policy, so the imitation loss trains it too. Goals
@@ -77,6 +78,8 @@ class Seq2SeqPolicy(nn.Module):
         self.goal, self.num_actions, self.none_action = goal, int(num_actions), int(num_actions)
         self.hidden_size, self.rnn_type = int(hidden_size), rnn_type
         self.pixel_encoder = pixel_encoder
+        self.register_buffer("feature_mean", torch.zeros(feature_dim))
+        self.register_buffer("feature_std", torch.ones(feature_dim))
         self.visual_fc = nn.Sequential(nn.Linear(feature_dim, visual_size), nn.ReLU())
         in_dim = visual_size + action_embed_size
         if goal == INSTRUCTION_KEY:
@@ -114,12 +117,25 @@ class Seq2SeqPolicy(nn.Module):
             return self.goal_embed(goal["objectgoal"].long().reshape(-1))
         return self.goal_fc(self.visual(goal[IMAGEGOAL_KEY]))
 
+    def set_feature_stats(self, features: torch.Tensor, min_std: float = 1e-5) -> None:
+        """Standardise the frozen features from now on with the per-dimension mean and standard
+        deviation of ``features`` ``(N, F)`` (the training data's; ``min_std`` guards dead units).
+        A fixed affine map before the trainable layer leaves what the policy can represent as it
+        is, but puts every encoder's features on one scale, as linear probes do (MAE's linear
+        probe: a BatchNorm without affine parameters): encoders are then compared by what their
+        features tell, not by their magnitude (the small study's CRL features vary ~13x more
+        across frames than a random-init encoder's). Kept in the state dict (buffers)."""
+        features = features.reshape(-1, features.shape[-1]).double()
+        self.feature_mean.copy_(features.mean(0).float())
+        self.feature_std.copy_(features.std(0, correction=0).clamp_min(min_std).float())
+
     def visual(self, features: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
-        """The visual features the policy reads: ``features`` as given (float), or with a
+        """The visual features the policy reads: ``features`` standardised (:meth:`set_feature_stats`;
+        the identity until it is called), or with a
         ``pixel_encoder``, the uint8 frames ``(*lead, 3, H, W)`` encoded to ``(*lead, F)`` -- only
         where ``mask`` (``lead``-shaped bool) is true, zeros elsewhere (padding costs no encoding)."""
         if self.pixel_encoder is None:
-            return features.float()
+            return (features.float() - self.feature_mean) / self.feature_std
         lead = features.shape[:-3]
         flat = features.reshape(-1, *features.shape[-3:])
         if mask is None:

@@ -8,10 +8,12 @@ action, appends them to the data of all earlier iterations (DAgger's aggregation
 from the previous iteration's weights (as VLN-CE).
 
 Checkpoints (``run_dir/checkpoint/state.safetensors``, atomic, :func:`crl_bench.checkpoint.save_state`)
-hold the policy, the optimiser, the aggregated data (features, not frames) and the position in
-the loop, after each collection and each epoch; ``train(resume=True)`` continues from there and
-reaches the same weights as an uninterrupted run (the minibatch order and the coin flips are
-drawn from generators seeded by ``(seed, iteration, epoch)``, not from a running stream).
+hold the policy, the optimiser, the aggregated data (features, or ``scratch``'s frames) and the
+position in the loop, after each collection and each epoch (the policy's feature standardisation,
+set from iteration 0's data when ``cfg.normalize_features``, is part of its state);
+``train(resume=True)`` continues from there and reaches the same weights as an uninterrupted run
+(the minibatch order and the coin flips are drawn from generators seeded by ``(seed, iteration,
+epoch)``, not from a running stream).
 """
 
 from __future__ import annotations
@@ -137,6 +139,8 @@ class ILTrainer:
             if not self.collected:
                 rng = np.random.default_rng([self.cfg.seed, self.iteration])
                 self.episodes.extend(self.collect(self.policy, beta, rng))
+                if self.iteration == 0:
+                    self._set_feature_stats()
                 self.collected = True
                 self._save()
             while self.epoch < self.cfg.num_epochs:
@@ -150,6 +154,13 @@ class ILTrainer:
         save_state(self.run_dir / "policy.safetensors", {"policy": self.policy.state_dict()},
                    {"config": dataclasses.asdict(self.cfg)})
         return logs
+
+    def _set_feature_stats(self) -> None:
+        """Standardise frozen features with the statistics of iteration 0's data (``normalize_features``;
+        frames of a ``pixel_encoder`` policy are left to it). Image goals share them (same encoder)."""
+        if not self.cfg.normalize_features or self.policy.pixel_encoder is not None or not self.episodes:
+            return
+        self.policy.set_feature_stats(torch.cat([e.features for e in self.episodes]))
 
     def _train_epoch(self, beta: float) -> dict:
         cfg = self.cfg

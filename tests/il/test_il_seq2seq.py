@@ -83,3 +83,19 @@ def test_pixel_encoder_is_trained_end_to_end_and_skips_padding():
     seq.sum().backward()
     assert enc.fc.weight.grad is not None and enc.fc.weight.grad.abs().sum() > 0
     assert any(n.startswith("pixel_encoder.") for n in p.state_dict())
+
+
+def test_feature_stats_standardise_frozen_features():
+    policy = Seq2SeqPolicy(3, None, hidden_size=8, visual_size=4)
+    feats = torch.randn(50, 3) * torch.tensor([0.01, 5.0, 0.0]) + torch.tensor([2.0, -1.0, 7.0])
+    assert torch.equal(policy.visual(feats), feats)  # the identity until the statistics are set
+    policy.set_feature_stats(feats)
+    out = policy.visual(feats)
+    assert torch.allclose(out[:, :2].mean(0), torch.zeros(2), atol=1e-5)
+    assert torch.allclose(out[:, :2].std(0, correction=0), torch.ones(2), atol=1e-4)
+    assert torch.isfinite(out).all() and torch.equal(out[:, 2], torch.zeros(50))  # a dead unit stays 0
+    state = policy.state_dict()
+    assert torch.equal(state["feature_std"][:2], feats[:, :2].std(0, correction=0))
+    fresh = Seq2SeqPolicy(3, None, hidden_size=8, visual_size=4)
+    fresh.load_state_dict(state)
+    assert torch.equal(fresh.visual(feats), out)

@@ -109,3 +109,30 @@ def test_epochs_default_to_vlnce_per_learner(tmp_path):
     assert [r["epoch"] for r in logs] == list(range(15))
     with pytest.raises(ValueError, match="epochs"):
         ILConfig(epochs=0)
+
+
+class _LoudEncoder(PixelMeanEncoder):
+    """The same information as PixelMeanEncoder, on a 13x larger scale and shifted."""
+
+    def forward(self, x):
+        return super().forward(x) * 13.0 + 3.0
+
+
+@pytest.mark.parametrize("normalize", [True, False])
+def test_feature_standardisation_compares_encoders_by_content_not_scale(tmp_path, normalize):
+    """With ``normalize_features`` an encoder's features scaled and shifted train the very same
+    policy (the trainer standardises them with iteration 0's data); without it they do not."""
+    cfg = _cfg(learner="bc", epochs=3, normalize_features=normalize)
+    weights = []
+    for name, enc in (("quiet", PixelMeanEncoder()), ("loud", _LoudEncoder())):
+        policy = build_policy(cfg, PixelMeanEncoder.feature_dim, "instruction", vocab_size=8)
+        env = FakeCorridor((1, 2, 3, 4))
+        tr = ILTrainer(cfg, policy, env_collector(env, enc, [0, 1, 2, 3], cfg.max_episode_steps), tmp_path / name)
+        tr.train()
+        weights.append(tr.policy.visual_fc[0].weight.detach().clone())
+        fitted = torch.cat([e.features for e in tr.episodes])
+        std = tr.policy.feature_std
+        assert torch.equal(std, torch.ones(2)) != normalize
+        if normalize:
+            assert torch.allclose(std[0], fitted[:, 0].std(correction=0))
+    assert torch.allclose(weights[0], weights[1], atol=1e-5) == normalize
