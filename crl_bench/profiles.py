@@ -384,18 +384,20 @@ IL_PROFILES: dict[str, ILConfig] = {
 imitates the oracle on all 1000 ``train`` episodes (as VLN-CE) for VLN-CE's 15 epochs (DAgger: 4
 per iteration; :data:`crl_bench.il.config.VLNCE_EPOCHS`) of minibatch 5 at its learning rate, and
 evaluates 25 episodes of each split with at most 150 steps (InstructionNav's reference walks are at
-most 96 positions), twice with the shuffled control; DAgger's cell: 3 iterations of 60 episodes
-each (:data:`IL_LEARNER_OVERRIDES`; VLN-CE: 10 of 5000). BC, and DAgger's iteration 0, encode the
+most 96 positions), twice with the shuffled control; DAgger's cell: 3 iterations, the first on BC's data (all 1000
+cached walks, ``first_iteration_all``), the next two adding 100 live episodes each
+(:data:`IL_LEARNER_OVERRIDES`; VLN-CE: 10 of 5000; 60 in every iteration, the first included, trained
+crl's seed 0 on 180 episodes in all, to SPL 0 on both splits). BC, and DAgger's iteration 0, encode the
 sweep's cached oracle walks (:mod:`crl_bench.il.walks`, ``<out>/il_walks``) instead of walking
 them: rendering InstructionNav's 1000 walks (48,613 frames, 574 MB) took ~7 min of wall time, once
 per sweep and task (2026-12-17, 2-core CPU, nothing else running). Each cell's time:
 ``baselines/instruction_small/README.md``. ``paper`` is VLN-CE's settings
 (:class:`crl_bench.il.config.ILConfig`'s defaults)."""
 IL_LEARNER_OVERRIDES: dict[str, dict[str, dict]] = {
-    "small": {"dagger": {"episodes_per_iteration": 60}},
+    "small": {"dagger": {"episodes_per_iteration": 100, "first_iteration_all": True}},
 }
-"""Per profile and learner, the fields that differ from the profile (DAgger's cell collects every
-iteration, so fewer episodes per iteration keep it within 20 minutes on the 2-core CPU)."""
+"""Per profile and learner, the fields that differ from the profile (DAgger's live iterations render
+every step they walk, so fewer episodes per iteration keep its cell near 20 minutes on the 2-core CPU)."""
 
 
 def get_il_profile(name: str, task: str, learner: str = "bc", **overrides) -> ILConfig:

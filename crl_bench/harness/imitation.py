@@ -193,12 +193,13 @@ def _train(cfg: ILConfig, policy, encoder, cell_dir: Path, walks_dir: Path | Non
         gc.freeze()
     try:
         indices = list(range(len(load_episodes(cfg.task, "train"))))
-        collect = env_collector(env, encoder, indices, cfg.max_episode_steps, cfg.seed, cfg.episodes_per_iteration)
+        collect = env_collector(env, encoder, indices, cfg.max_episode_steps, cfg.seed, cfg.episodes_per_iteration,
+                                cfg.first_iteration_all)
         if walks_dir is not None:
             cache = WalkCache(walks_dir, cfg.task, "train", cfg.image_size, cfg.max_episode_steps, make,
                               task_class(cfg.task).GOAL_KEY)
             collect = cached_collector(cache, encoder, indices, cfg.episodes_per_iteration, collect,
-                                       progress=progress)
+                                       progress=progress, first_all=cfg.first_iteration_all)
         ILTrainer(cfg, policy, collect, cell_dir).train(resume=True)
     finally:
         if freeze:
@@ -232,7 +233,12 @@ def run_il_cell(cfg: ILConfig, method: str, encoder_dir: Path | None, cell_dir: 
     cell_dir = Path(cell_dir)
     done = cell_dir / "cell.json"
     if done.exists():
-        return load_json(done, redo_fix(cell_dir))
+        finished = load_json(done, redo_fix(cell_dir))
+        stale = cfg.differences(finished.get("config") or {})
+        if stale:
+            raise ValueError(f"{cell_dir} was finished with another config ({', '.join(stale)} differ); "
+                             f"{redo_fix(cell_dir)}, or give another --out")
+        return finished
     start = time.perf_counter()
     set_learner_threads()
     cell_dir.mkdir(parents=True, exist_ok=True)

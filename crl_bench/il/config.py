@@ -32,6 +32,12 @@ class ILConfig:
     """Training episodes collected per iteration (None: the whole fixed ``train`` set; VLN-CE 5000).
     Iteration ``i`` walks a draw of that many distinct ``train`` episodes seeded by ``(seed, i)``
     (:func:`crl_bench.il.trainer.env_collector`), so DAgger's iterations see different episodes."""
+    first_iteration_all: bool = False
+    """Where the oracle acts alone (beta = 1: BC's one iteration, DAgger's first), take the whole
+    ``train`` set instead of ``episodes_per_iteration`` (VLN-CE collects the same number in every
+    iteration: False). The ``small`` profile's DAgger sets it: that iteration is encoded from the
+    cached oracle walks (:mod:`crl_bench.il.walks`), so it costs no rendering, and DAgger then starts
+    from BC's data and adds its live, partly on-policy episodes to it."""
     epochs: int | None = None
     """Passes over the aggregated data per iteration; None: VLN-CE's for the learner
     (:data:`VLNCE_EPOCHS`)."""
@@ -90,6 +96,12 @@ class ILConfig:
         for name in ("iterations", "batch_size", "max_episode_steps", "image_size", "seeds"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+
+    def differences(self, recorded: dict) -> list[str]:
+        """The fields whose value in ``recorded`` (a config saved as a dict) differs from this one's; a
+        field missing there (saved before it existed) counts as its default."""
+        defaults = {f.name: f.default for f in dataclasses.fields(self)}
+        return [k for k, v in dataclasses.asdict(self).items() if recorded.get(k, defaults[k]) != v]
 
     def replace(self, **changes) -> ILConfig:
         """A copy with ``changes`` (validated again)."""

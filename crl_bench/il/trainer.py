@@ -51,14 +51,15 @@ def build_policy(cfg: ILConfig, feature_dim: int, goal: str | None, vocab_size: 
 
 
 def env_collector(env, encoder, episode_indices: list[int], max_steps: int, seed: int = 0,
-                  per_iteration: int | None = None) -> Collector:
+                  per_iteration: int | None = None, first_all: bool = False) -> Collector:
     """A collector walking ``episode_indices`` of a single-env task (:func:`collect_episode`), or
     with ``per_iteration``, a draw of that many of them (distinct, from the iteration's ``rng``
-    before its coin flips, walked in index order so consecutive episodes share houses)."""
+    before its coin flips, walked in index order so consecutive episodes share houses; with
+    ``first_all``, all of them where ``beta == 1``: ``ILConfig.first_iteration_all``)."""
     encoder.eval()
 
     def collect(policy: Seq2SeqPolicy, beta: float, rng: np.random.Generator) -> list[Episode]:
-        todo = _draw(episode_indices, per_iteration, rng)
+        todo = _draw(episode_indices, None if first_all and beta >= 1.0 else per_iteration, rng)
         policy.eval()
         try:
             return [collect_episode(env, k, encoder, policy, beta, rng, max_steps, seed) for k in todo]
@@ -76,11 +77,13 @@ def _draw(episode_indices: list[int], per_iteration: int | None, rng: np.random.
 
 
 def cached_collector(cache, encoder, episode_indices: list[int], per_iteration: int | None, live: Collector,
-                     batch_frames: int = 256, chunk_episodes: int = 64, progress: bool = False) -> Collector:
+                     batch_frames: int = 256, chunk_episodes: int = 64, progress: bool = False,
+                     first_all: bool = False) -> Collector:
     """:func:`env_collector`'s episodes, from a :class:`crl_bench.il.walks.WalkCache` wherever the
     oracle acts alone (``beta == 1``: BC, DAgger's iteration 0): the same draw of episodes from
     ``rng``, their cached walks (rendered once, when missing) encoded ``batch_frames`` frames at a
-    time, ``chunk_episodes`` walks in memory at once. Iterations with ``beta < 1`` call ``live``."""
+    time, ``chunk_episodes`` walks in memory at once (``first_all``: all of them). Iterations with
+    ``beta < 1`` call ``live``."""
     from crl_bench.il.walks import encode_walks
 
     encoder.eval()
@@ -88,7 +91,7 @@ def cached_collector(cache, encoder, episode_indices: list[int], per_iteration: 
     def collect(policy: Seq2SeqPolicy, beta: float, rng: np.random.Generator) -> list[Episode]:
         if beta < 1.0:
             return live(policy, beta, rng)
-        todo = _draw(episode_indices, per_iteration, rng)
+        todo = _draw(episode_indices, None if first_all else per_iteration, rng)
         cache.ensure(todo, progress=progress)
         out: list[Episode] = []
         for s in range(0, len(todo), chunk_episodes):
@@ -204,7 +207,7 @@ class ILTrainer:
 
     def _load(self) -> None:
         state, meta = load_state(self.checkpoint_path)
-        if meta.get("config") != dataclasses.asdict(self.cfg):
+        if self.cfg.differences(meta.get("config") or {}):
             raise ValueError(f"{self.checkpoint_path} was written with another config; "
                              "resume with the same ILConfig or start a new run directory")
         self.policy.load_state_dict(state["policy"])

@@ -136,3 +136,30 @@ def test_feature_standardisation_compares_encoders_by_content_not_scale(tmp_path
         if normalize:
             assert torch.allclose(std[0], fitted[:, 0].std(correction=0))
     assert torch.allclose(weights[0], weights[1], atol=1e-5) == normalize
+
+
+def test_first_iteration_all_takes_the_whole_set_where_the_oracle_acts_alone():
+    import numpy as np
+
+    cfg = _cfg()
+    policy = build_policy(cfg, PixelMeanEncoder.feature_dim, "instruction", vocab_size=8)
+    corridor = FakeCorridor((1, 2, 3, 4, 5, 6))
+    for first_all, sizes in ((True, [6, 3]), (False, [3, 3])):
+        collect = env_collector(corridor, PixelMeanEncoder(), list(range(6)), 12, per_iteration=3, first_all=first_all)
+        got = [len(collect(policy, beta, np.random.default_rng([0, i]))) for i, beta in enumerate((1.0, 0.75))]
+        assert got == sizes
+    small = __import__("crl_bench.profiles", fromlist=["get_il_profile"]).get_il_profile("small", "instructionnav",
+                                                                                          "dagger")
+    assert small.first_iteration_all and small.episodes_per_iteration == 100
+
+
+def test_config_differences_read_missing_fields_as_defaults():
+    import dataclasses
+
+    cfg = ILConfig(learner="dagger", lr=1e-3)
+    saved = dataclasses.asdict(cfg)
+    assert cfg.differences(saved) == []
+    del saved["first_iteration_all"]  # a record from before the field existed
+    assert cfg.differences(saved) == [] and cfg.replace(first_iteration_all=True).differences(saved) == [
+        "first_iteration_all"]
+    assert cfg.differences({**saved, "lr": 2e-3, "seed": 4}) == ["seed", "lr"]

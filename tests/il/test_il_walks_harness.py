@@ -44,3 +44,9 @@ def test_bc_cells_share_the_walk_cache(tmp_path):
     data = json.loads((cell_dir_of(tmp_path, "random-init", TASK, "bc", 1) / "cell.json").read_text())
     assert data["train_s"] is not None and "test" in data["splits"]
     assert len(list(walks_dir.glob(f"{TASK}-train-*"))) == 1
+    # a finished cell asked for with another config is a named error, not silently reused
+    import pytest
+
+    with pytest.raises(ValueError, match=r"another config \(lr differ\).*delete the cell directory"):
+        run_il_cell(cfg1.replace(lr=1e-3), "random-init", None, cell_dir_of(tmp_path, "random-init", TASK, "bc", 1),
+                    "small_cnn", progress=False, walks_dir=walks_dir)
