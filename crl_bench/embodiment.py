@@ -36,6 +36,12 @@ class AgentConfig:
     """Horizontal field of view (degrees)."""
     collision_samples: int = 5
     """Points checked along each forward step for collision."""
+    allow_sliding: bool = False
+    """A blocked MOVE_FORWARD slides along the obstacle instead of staying put: the agent moves by
+    the step's component along the x or the y axis (the longer of the two that is free; walls and
+    furniture are axis-aligned), as habitat-sim's navmesh sliding does. habitat-lab's default
+    (``SIMULATOR.HABITAT_SIM_V0.ALLOW_SLIDING: True``) and VLN-CE's (its ``vlnce_task.yaml`` keeps
+    it); habitat's ObjectNav configs set False, our default. A slide still counts as a collision."""
 
 
 DEFAULT_AGENT = AgentConfig()
@@ -110,6 +116,19 @@ class AgentState:
         return cls(torch.zeros(n, 2, device=device), z.clone(), z.clone(), z.clone(), b.clone(), b.clone())
 
 
+def _slide(position: torch.Tensor, target: torch.Tensor, grids: GridBatch, cfg: AgentConfig) -> torch.Tensor:
+    """Where a blocked forward step from ``position`` towards ``target`` (N, 2) slides to
+    (:attr:`AgentConfig.allow_sliding`): the longer free axis component of the step, else no move."""
+    d = target - position
+    zero = torch.zeros_like(d[:, 0])
+    along = torch.stack([torch.stack([d[:, 0], zero], -1), torch.stack([zero, d[:, 1]], -1)], dim=1)  # (N, 2, 2)
+    free = grids.segment_free(position[:, None].expand(-1, 2, -1), position[:, None] + along, cfg.collision_samples)
+    length = torch.where(free, along.abs().amax(dim=-1), torch.full_like(free, -1.0, dtype=d.dtype))
+    best = length.argmax(dim=1)
+    step = along[torch.arange(len(d), device=d.device), best]
+    return torch.where((length.amax(dim=1) > 0)[:, None], position + step, position)
+
+
 def step_agents(state: AgentState, action: torch.Tensor, cfg: AgentConfig, grids: GridBatch,
                 stop_freezes: bool) -> None:
     """Apply one action per env (N,) to ``state`` in place: forward moves that stay navigable,
@@ -127,6 +146,8 @@ def step_agents(state: AgentState, action: torch.Tensor, cfg: AgentConfig, grids
             [torch.cos(state.heading), torch.sin(state.heading)], dim=-1)
         ok = grids.segment_free(state.position[:, None], target[:, None], cfg.collision_samples)[:, 0]
         new_pos = torch.where((fwd & ok)[:, None], target, state.position)
+        if cfg.allow_sliding:
+            new_pos = torch.where((fwd & ~ok)[:, None], _slide(state.position, target, grids, cfg), new_pos)
         state.path_length = state.path_length + torch.linalg.norm(new_pos - state.position, dim=-1)
         state.position = new_pos
     live = active.float()

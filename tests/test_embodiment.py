@@ -51,3 +51,24 @@ def test_stop_freezes_only_when_asked():
     step_agents(b, torch.tensor([STOP]), cfg, grids, stop_freezes=True)
     step_agents(b, torch.tensor([MOVE_FORWARD]), cfg, grids, stop_freezes=True)
     assert b.called_stop[0] and abs(float(b.position[0, 0]) - 0.4) < 1e-6
+
+
+def test_sliding_moves_a_blocked_step_along_the_wall():
+    """allow_sliding (VLN-CE's habitat default): a step into the wall at x = 1.0 m at 30 degrees keeps
+    its free y component (0.125 m) and still counts as a collision; head-on there is nothing to slide."""
+    grids = corridor()
+    for sliding, expect in ((True, [0.9, 0.625]), (False, [0.9, 0.5])):
+        a = agent(x=0.9, heading=np.pi / 6)
+        step_agents(a, torch.tensor([MOVE_FORWARD]), AgentConfig(allow_sliding=sliding), grids, stop_freezes=True)
+        assert torch.allclose(a.position[0], torch.tensor(expect), atol=1e-5) and a.last_collision[0]
+        assert abs(float(a.path_length[0]) - (0.125 if sliding else 0.0)) < 1e-5
+    a = agent(x=0.9, heading=0.0)
+    step_agents(a, torch.tensor([MOVE_FORWARD]), AgentConfig(allow_sliding=True), grids, stop_freezes=True)
+    assert torch.allclose(a.position[0], torch.tensor([0.9, 0.5])) and a.last_collision[0]
+
+
+def test_instructionnav_slides_and_the_other_tasks_do_not():
+    from crl_bench.registry import task_class
+
+    assert task_class("instructionnav").DEFAULT_AGENT_CONFIG.allow_sliding
+    assert not any(task_class(t).DEFAULT_AGENT_CONFIG.allow_sliding for t in ("objectnav", "imagenav", "pointnav"))

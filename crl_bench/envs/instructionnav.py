@@ -16,6 +16,9 @@
 - Reference path: the oracle's positions (:func:`crl_bench.envs.oracle.oracle_path`: the env's
   ``ShortestPathFollower``, stopping within 0.5 m of the goal, VLN-CE's expert ``GOAL_RADIUS``), as
   VLN-CE's ground-truth paths are its expert's; ``episode.reference_path`` holds them.
+- Dynamics: a blocked MOVE_FORWARD slides along the wall or object (``DEFAULT_AGENT_CONFIG``:
+  ``allow_sliding``), as in VLN-CE, which keeps habitat-lab's default ``ALLOW_SLIDING: True``; the
+  other tasks follow habitat's ObjectNav config (no sliding).
 - Success: STOP called with geodesic distance to the goal < 3.0 m (VLN-CE's ``SUCCESS_DISTANCE``).
 - Metrics (VLN-CE's, :mod:`crl_bench.metrics`): ``success``, ``spl``, ``ndtw`` (exact DTW of the
   agent's positions, repeats dropped, against the reference path, normalised by its length times
@@ -39,6 +42,7 @@ import torch
 from mani_skill.utils.registration import register_env
 
 from crl_bench import metrics
+from crl_bench.embodiment import DEFAULT_AGENT
 from crl_bench.envs.episodes import EPISODE_SETS, TASKS_DIR, EpisodeSet, write_text_atomic
 from crl_bench.envs.nav_base import NavEnv
 from crl_bench.envs.objectnav import view_mask
@@ -88,6 +92,7 @@ class InstructionNavEnv(NavEnv):
     TASK_STATE = ("goal_position", "instruction_tokens", "instruction_length", "reference", "reference_length",
                   "dtw_row", "dtw_position", "ever_near")
     TABLE_ORDER = 4
+    DEFAULT_AGENT_CONFIG = replace(DEFAULT_AGENT, allow_sliding=True)
     SUCCESS_DISTANCE = 3.0
     ORACLE_GOAL_RADIUS = 0.5
     EPISODE_DISTANCE_RANGE = (5.0, 15.0)
@@ -121,7 +126,8 @@ class InstructionNavEnv(NavEnv):
         obj = house.objects[goal["object_id"]]
         if house.room_at(episode.start_position) == obj.room_id:
             return None
-        walk = oracle_path(cls, house, grid, goal, episode.start_position, episode.start_heading, MAX_EPISODE_STEPS)
+        walk = oracle_path(cls, house, grid, goal, episode.start_position, episode.start_heading, MAX_EPISODE_STEPS,
+                           cls.DEFAULT_AGENT_CONFIG)
         if walk is None or len(walk[0]) > MAX_REFERENCE_POINTS or house.room_at(walk[0][-1]) != obj.room_id:
             return None
         path = np.round(walk[0], 3)  # as stored: the instruction regenerates from the episode file exactly

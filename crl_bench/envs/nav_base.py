@@ -45,7 +45,7 @@ class NavEnv(StateMixin, GoalFieldsMixin, HouseCameraMixin, BaseEnv):
         episodes: ``"fixed"`` uses the committed episode set of the task and split; ``"random"``
             samples start poses (and goals) in random houses of the split on every reset.
         house_indices: restrict the houses used (indices within the split).
-        agent_config: the embodiment (:class:`AgentConfig`).
+        agent_config: the embodiment (:class:`AgentConfig`; default the task's ``DEFAULT_AGENT_CONFIG``).
         distance_range: start geodesic distance range of random episodes (default: the task's
             ``EPISODE_DISTANCE_RANGE``).
         episodes_per_house, min_steps_per_house: when a full reset may load new houses
@@ -93,11 +93,13 @@ class NavEnv(StateMixin, GoalFieldsMixin, HouseCameraMixin, BaseEnv):
     EPISODE_DISTANCE_RANGE = (1.0, 15.0)
     SUCCESS_REWARD = 2.5
     """Habitat's ``success_reward``: paid on the step that ends the episode in success."""
+    DEFAULT_AGENT_CONFIG = DEFAULT_AGENT
+    """The task's embodiment when ``agent_config`` is not given (InstructionNav: sliding, as VLN-CE)."""
     SLACK_REWARD = -0.01
     """Habitat's ``slack_reward``: paid every step (PointNav; ObjectNav and ImageNav override it)."""
 
     def __init__(self, *args, split: str | None = None, image_size: int = 128, episodes: str | None = None,
-                 house_indices: list[int] | None = None, agent_config: AgentConfig = DEFAULT_AGENT,
+                 house_indices: list[int] | None = None, agent_config: AgentConfig | None = None,
                  distance_range: tuple[float, float] | None = None, episodes_per_house: int = 1,
                  min_steps_per_house: int = 0, slack_reward: float | None = None,
                  torch_threads: int | None = 1, shader: str = DEFAULT_SHADER,
@@ -113,7 +115,7 @@ class NavEnv(StateMixin, GoalFieldsMixin, HouseCameraMixin, BaseEnv):
             episodes_per_house, min_steps_per_house, self.goal_fields)
         self.image_size = image_size
         self.shader = check_shader(shader)
-        self.agent_cfg = agent_config
+        self.agent_cfg = self.DEFAULT_AGENT_CONFIG if agent_config is None else agent_config
         self.slack_reward = self.SLACK_REWARD if slack_reward is None else float(slack_reward)
         if not math.isfinite(self.slack_reward):
             raise ValueError(f"slack_reward must be a finite number, got {slack_reward!r}")
