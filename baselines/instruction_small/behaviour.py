@@ -19,10 +19,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 from pathlib import Path
 
+from cell_times import emit, finished_cells  # this folder's script, beside this one
+
 from crl_bench.embodiment import ACTION_NAMES, MOVE_FORWARD, STOP
+from crl_bench.harness.tables import _fmt, aggregate
 
 
 def episode_stats(rec: dict) -> dict:
@@ -51,14 +53,6 @@ def cell_summary(cell_dir: Path) -> dict:
     return out
 
 
-def _mean_se(xs: list[float]) -> str:
-    m = sum(xs) / len(xs)
-    if len(xs) < 2:
-        return f"{m:.3f}"
-    se = math.sqrt(sum((x - m) ** 2 for x in xs) / (len(xs) - 1) / len(xs))
-    return f"{m:.3f} ({se:.3f})"
-
-
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("cells", type=Path)
@@ -66,25 +60,22 @@ def main() -> None:
     p.add_argument("--write", action="store_true", help="write behaviour.json into each cell")
     args = p.parse_args()
     groups: dict = {}
-    for f in sorted(args.cells.rglob("cell.json")):
-        cell = json.loads(f.read_text())
-        summary = cell_summary(f.parent)
-        if not summary and (f.parent / "behaviour.json").is_file():  # a kept cell
-            summary = json.loads((f.parent / "behaviour.json").read_text())
+    for cell_dir, cell in finished_cells(args.cells):
+        summary, kept = cell_summary(cell_dir), cell_dir / "behaviour.json"
+        if not summary and kept.is_file():  # a kept cell
+            summary = json.loads(kept.read_text())
         elif summary and args.write:
-            (f.parent / "behaviour.json").write_text(json.dumps(summary, indent=1) + "\n")
+            kept.write_text(json.dumps(summary, indent=1) + "\n")
         for split, s in summary.items():
             groups.setdefault((cell["task"], cell["learner"], cell["method"], split), []).append(s)
     cols = ["blocked_forward", "stuck_tail", "called_stop", "steps", "path_length", *ACTION_NAMES]
     lines = ["| task | learner | method | split | seeds | " + " | ".join(cols) + " |",
              "|---|---|---|---|---:|" + "---:|" * len(cols)]
     for (task, learner, method, split), rows in sorted(groups.items()):
-        vals = " | ".join(_mean_se([r[c] for r in rows]) for c in cols)
-        lines.append(f"| {task} | {learner} | {method} | {split} | {len(rows)} | {vals} |")
-    text = "\n".join(lines) + "\n"
-    if args.out:
-        args.out.write_text(text)
-    print(text, end="")
+        agg = aggregate(rows, tuple(cols))
+        lines.append(f"| {task} | {learner} | {method} | {split} | {len(rows)} | "
+                     + " | ".join(_fmt(agg, c) for c in cols) + " |")
+    emit(lines, args.out)
 
 
 if __name__ == "__main__":

@@ -9,9 +9,24 @@ from __future__ import annotations
 
 import argparse
 import json
+from collections.abc import Iterator
 from pathlib import Path
 
 TARGET_S = {"bc": 600, "dagger": 1200}
+
+
+def finished_cells(cells_dir: Path) -> Iterator[tuple[Path, dict]]:
+    """Each finished cell under ``cells_dir``: its directory and its ``cell.json``, in path order."""
+    for f in sorted(cells_dir.rglob("cell.json")):
+        yield f.parent, json.loads(f.read_text())
+
+
+def emit(lines: list[str], out: Path | None) -> None:
+    """Print a Markdown table's lines, and write them to ``out`` when given."""
+    text = "\n".join(lines) + "\n"
+    if out:
+        out.write_text(text)
+    print(text, end="")
 
 
 def main() -> None:
@@ -20,8 +35,7 @@ def main() -> None:
     p.add_argument("--out", type=Path, default=None)
     args = p.parse_args()
     groups: dict = {}
-    for f in sorted(args.cells.rglob("cell.json")):
-        d = json.loads(f.read_text())
+    for _, d in finished_cells(args.cells):
         groups.setdefault((d["task"], d["learner"], d["method"]), []).append(d)
     lines = ["| task | learner | method | seeds | train s, mean (max) | cell s, mean (max) | target s |",
              "|---|---|---|---:|---:|---:|---:|"]
@@ -31,10 +45,7 @@ def main() -> None:
         tr = f"{sum(train) / len(train):.0f} ({max(train):.0f})" if train else "-"
         lines.append(f"| {task} | {learner} | {method} | {len(cells)} | {tr} | "
                      f"{sum(wall) / len(wall):.0f} ({max(wall):.0f}) | {TARGET_S.get(learner, '-')} |")
-    text = "\n".join(lines) + "\n"
-    if args.out:
-        args.out.write_text(text)
-    print(text, end="")
+    emit(lines, args.out)
 
 
 if __name__ == "__main__":

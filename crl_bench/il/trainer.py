@@ -59,7 +59,7 @@ def env_collector(env, encoder, episode_indices: list[int], max_steps: int, seed
     encoder.eval()
 
     def collect(policy: Seq2SeqPolicy, beta: float, rng: np.random.Generator) -> list[Episode]:
-        todo = _draw(episode_indices, None if first_all and beta >= 1.0 else per_iteration, rng)
+        todo = _draw(episode_indices, per_iteration, rng, beta, first_all)
         policy.eval()
         try:
             return [collect_episode(env, k, encoder, policy, beta, rng, max_steps, seed) for k in todo]
@@ -69,8 +69,13 @@ def env_collector(env, encoder, episode_indices: list[int], max_steps: int, seed
     return collect
 
 
-def _draw(episode_indices: list[int], per_iteration: int | None, rng: np.random.Generator) -> list[int]:
+def _draw(episode_indices: list[int], per_iteration: int | None, rng: np.random.Generator, beta: float = 0.0,
+          first_all: bool = False) -> list[int]:
+    """The episodes an iteration collects: a seeded draw of ``per_iteration`` of them (all: None, or
+    ``first_all`` where the oracle acts alone, ``beta == 1``), in index order."""
     todo = list(episode_indices)
+    if first_all and beta >= 1.0:
+        return todo
     if per_iteration is not None and per_iteration < len(todo):
         todo = sorted(int(k) for k in rng.choice(todo, per_iteration, replace=False))
     return todo
@@ -91,7 +96,7 @@ def cached_collector(cache, encoder, episode_indices: list[int], per_iteration: 
     def collect(policy: Seq2SeqPolicy, beta: float, rng: np.random.Generator) -> list[Episode]:
         if beta < 1.0:
             return live(policy, beta, rng)
-        todo = _draw(episode_indices, None if first_all else per_iteration, rng)
+        todo = _draw(episode_indices, per_iteration, rng, beta, first_all)
         cache.ensure(todo, progress=progress)
         out: list[Episode] = []
         for s in range(0, len(todo), chunk_episodes):
