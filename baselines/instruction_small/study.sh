@@ -26,16 +26,24 @@ runit() {  # LOG METHODS TASKS LEARNERS
   local rc=$?
   echo "$log ($1 / $2 / $3): $(( $(date +%s) - t0 )) s, exit $rc" | tee -a "$OUT/wall.txt"
 }
-# Two lanes, each in order: Table 2's BC rows (instruction following), its DAgger rows, then the
-# BC rows of ObjectNav (lane 1) or ImageNav (lane 2). The walk caches are built by the first cell
-# to need them.
-lane() {  # LOG METHODS OTHER_TASK
-  runit "$1" "$2" instruction bc
-  runit "$1" "${2/random-agent /}" instruction dagger
-  runit "$1" "crl random random-init" "$3" bc
+# Two lanes, each in order: Table 2's cheaper BC rows (instruction following), the BC rows of
+# ObjectNav (lane 1) or ImageNav (lane 2), the frozen encoders' DAgger rows, then scratch (its
+# encoder trained from pixels: the slowest cells). The walk caches are built by the first cell to
+# need them.
+lane1() {
+  runit lane1 "random-agent crl blind atc" instruction bc
+  runit lane1 "crl random random-init" objectnav bc
+  runit lane1 "crl random atc" instruction dagger
+  runit lane1 scratch instruction bc
+  runit lane1 scratch instruction dagger
 }
-lane lane1 "random-agent crl scratch" objectnav &
-lane lane2 "random-init random atc rnd blind" imagenav &
+lane2() {
+  runit lane2 "random-init random rnd" instruction bc
+  runit lane2 "crl random random-init" imagenav bc
+  runit lane2 "random-init rnd blind" instruction dagger
+}
+lane1 &
+lane2 &
 wait
 # the tables, from the finished cells (each call writes OUT/il_results.*: kept under its own name)
 table() {  # NAME TASKS METHODS LEARNERS
