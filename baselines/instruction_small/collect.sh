@@ -7,12 +7,23 @@
 # per-episode records, policies and checkpoints stay in OUT). study.sh copies
 # baselines/instruction_small/study/cells back into OUT first, so a study cut short resumes where
 # the kept cells end.
+# A kept cell is never replaced by a different cell.json from OUT (an older or newer evaluation of the
+# same cell: OUT may hold a previous pass) unless REPLACE=1.
 # Usage: bash baselines/instruction_small/collect.sh [OUT] [DIR]  (DIR: baselines/instruction_small)
 set -euo pipefail
 OUT=${1:-runs/instruction_small}; DIR=${2:-baselines/instruction_small}; DEST=$DIR/study
 HERE=baselines/instruction_small
 python $HERE/behaviour.py "$OUT/cells" --write > /dev/null
-find "$OUT/cells" -name cell.json | sort | while read -r f; do
+cells=$(find "$OUT/cells" -name cell.json | sort)
+for f in $cells; do  # first check every cell, so that nothing is copied when one is refused
+  d=${f%/cell.json}; k="$DEST/${d#"$OUT"/}/cell.json"
+  if [ -f "$k" ] && ! cmp -s "$f" "$k" && [ "${REPLACE:-0}" != 1 ]; then
+    echo "collect.sh: $f differs from the kept $k (another evaluation of that cell); nothing copied." \
+      "Remove the stale one, or run with REPLACE=1 to keep OUT's." >&2
+    exit 1
+  fi
+done
+for f in $cells; do
   d=${f%/cell.json}; rel=${d#"$OUT"/}
   mkdir -p "$DEST/$rel"
   cp "$d/cell.json" "$DEST/$rel/"
