@@ -3,7 +3,8 @@
 # finished cell's cell.json, metrics.csv and behaviour.json (behaviour.py's summary of its
 # evaluation records) from OUT/cells (runs/ is not kept between machines) into DIR/study/cells,
 # then `crl-bench table` writes DIR/il_results.{md,csv,json} from those, cell_times.py
-# DIR/cell_times.md (the seconds of each cell) and behaviour.py DIR/behaviour.md (the
+# DIR/cell_times.md (the seconds of each cell), differences.py DIR/differences.md (each method
+# minus the others, combined SE) and behaviour.py DIR/behaviour.md (the
 # per-episode records, policies and checkpoints stay in OUT). study.sh copies
 # baselines/instruction_small/study/cells back into OUT first, so a study cut short resumes where
 # the kept cells end.
@@ -33,3 +34,4 @@ done
 OMP_NUM_THREADS=1 crl-bench table --runs "$DEST" --out "$DIR"
 python $HERE/cell_times.py "$DEST/cells" --out "$DIR/cell_times.md"
 python $HERE/behaviour.py "$DEST/cells" --out "$DIR/behaviour.md" > /dev/null
+python $HERE/differences.py "$DIR/il_results.json" --out "$DIR/differences.md" > /dev/null

@@ -42,6 +42,7 @@ lane2() {
   runit lane2 "crl random random-init" imagenav bc
   runit lane2 "random-init rnd blind" instruction dagger
 }
+runit controls random-agent "objectnav imagenav" bc   # the uniform random agent on ObjectNav and ImageNav (evaluation only, ~1 min)
 lane1 &
 lane2 &
 wait
@@ -52,4 +53,4 @@ table() {  # NAME TASKS METHODS LEARNERS
   for ext in md csv json; do cp "$OUT/il_results.$ext" "$OUT/$1.$ext"; done
 }
 table table2_instruction instruction "scratch crl random rnd atc random-init blind random-agent" "bc dagger"
-table table2_bc_objectnav_imagenav "objectnav imagenav" "crl random random-init" bc
+table table2_bc_objectnav_imagenav "objectnav imagenav" "crl random random-init random-agent" bc
