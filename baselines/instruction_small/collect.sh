@@ -34,4 +34,4 @@ done
 OMP_NUM_THREADS=1 crl-bench table --runs "$DEST" --out "$DIR"
 python $HERE/cell_times.py "$DEST/cells" --out "$DIR/cell_times.md"
 python $HERE/behaviour.py "$DEST/cells" --out "$DIR/behaviour.md" > /dev/null
-python $HERE/differences.py "$DIR/il_results.json" --out "$DIR/differences.md" > /dev/null
+python $HERE/differences.py "$DEST/cells" --out "$DIR/differences.md" > /dev/null

@@ -90,10 +90,10 @@ def _paired_gap(pairs: list[tuple[dict, dict]]) -> dict:
             if pairs and all(m in a and m in b for a, b in pairs)}
 
 
-def _unpaired_gap(mine: list[dict], base: list[dict]) -> dict:
-    a, b = aggregate(mine, GAP_METRICS), aggregate(base, GAP_METRICS)
+def _unpaired_gap(mine: list[dict], base: list[dict], metrics: tuple[str, ...] = GAP_METRICS) -> dict:
+    a, b = aggregate(mine, metrics), aggregate(base, metrics)
     return {m: {"mean": a[m]["mean"] - b[m]["mean"], "se": (a[m]["se"] ** 2 + b[m]["se"] ** 2) ** 0.5,
-                "n": min(a[m]["n"], b[m]["n"])} for m in GAP_METRICS if m in a and m in b}
+                "n": min(a[m]["n"], b[m]["n"])} for m in metrics if m in a and m in b}
 
 
 def gaps_markdown(gaps: dict) -> str:
