@@ -175,12 +175,14 @@ def load_jsonl(path: str | os.PathLike, fix: str, required: tuple[str, ...] = ()
 
 
 @contextmanager
-def exclusive(path: str | os.PathLike, what: str) -> Iterator[None]:
+def exclusive(path: str | os.PathLike, what: str, wait: bool = True) -> Iterator[bool]:
     """Hold an exclusive advisory lock on the file ``path`` (created) for the ``with`` block.
 
     Processes on this machine that lock the same file run their blocks one at a time; a second one
     says that it waits (``what`` names the work) and goes on when the first is done. The kernel
-    drops the lock when its holder dies, so a killed process never leaves it held."""
+    drops the lock when its holder dies, so a killed process never leaves it held. With
+    ``wait=False`` a held lock is not waited for: the block runs at once and the ``with`` value is
+    False (True when the lock was taken), so the caller can do other work first."""
     import fcntl
 
     path = Path(path)
@@ -189,9 +191,12 @@ def exclusive(path: str | os.PathLike, what: str) -> Iterator[None]:
         try:
             fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
+            if not wait:
+                yield False
+                return
             print(f"waiting for another process to finish {what} (lock {path}) ...", flush=True)
             fcntl.flock(fh, fcntl.LOCK_EX)
         try:
-            yield
+            yield True
         finally:
             fcntl.flock(fh, fcntl.LOCK_UN)

@@ -8,6 +8,7 @@
 # per-episode records, policies and checkpoints stay in OUT). study.sh copies
 # baselines/instruction_small/study/cells back into OUT first, so a study cut short resumes where
 # the kept cells end.
+# The lanes' wall times (OUT/wall.txt) are appended to the kept DEST/wall.txt, each line once.
 # A kept cell is never replaced by a different cell.json from OUT (an older or newer evaluation of the
 # same cell: OUT may hold a previous pass) unless REPLACE=1.
 # Usage: bash baselines/instruction_small/collect.sh [OUT] [DIR]  (DIR: baselines/instruction_small)
@@ -30,7 +31,10 @@ for f in $cells; do
   cp "$d/cell.json" "$DEST/$rel/"
   for k in metrics.csv behaviour.json; do if [ -f "$d/$k" ]; then cp "$d/$k" "$DEST/$rel/"; fi; done
 done
-[ -f "$OUT/wall.txt" ] && cp "$OUT/wall.txt" "$DEST/wall.txt"
+if [ -f "$OUT/wall.txt" ]; then  # append this OUT's lane times to the kept ones (each line once)
+  cat "$DEST/wall.txt" "$OUT/wall.txt" 2>/dev/null | awk '!seen[$0]++' > "$DEST/wall.txt.new"
+  mv "$DEST/wall.txt.new" "$DEST/wall.txt"
+fi
 OMP_NUM_THREADS=1 crl-bench table --runs "$DEST" --out "$DIR"
 python $HERE/cell_times.py "$DEST/cells" --out "$DIR/cell_times.md"
 python $HERE/behaviour.py "$DEST/cells" --out "$DIR/behaviour.md" > /dev/null

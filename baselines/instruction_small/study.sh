@@ -4,10 +4,10 @@
 # pretrained encoders are the seed-0 encoders of the `small` pretraining study
 # (baselines/pretrain_small/study/<method>-s0/encoder), copied to where `crl-bench run` looks for
 # them (OUT/pretrain/<method>-small/encoder), so nothing is pretrained here. Two `crl-bench run`
-# processes at a time (one torch thread each) over disjoint methods share OUT: cells are skipped
-# when finished and resumed when killed, and the oracle walks' cache (OUT/il_walks) is rendered
-# once, under a lock. A last `crl-bench run` over every method reads the
-# finished cells back and writes each table (OUT/table2_*.{md,csv,json}).
+# processes at a time (one torch thread each) share OUT: cells are skipped when finished, resumed
+# when killed, and left for later while the other process holds them (a lock per cell); the oracle
+# walks' cache (OUT/il_walks) is rendered once, under a lock. A last `crl-bench run` over every
+# method reads the finished cells back and writes each table (OUT/table2_*.{md,csv,json}).
 # Usage: bash baselines/instruction_small/study.sh [OUT]; then collect.sh [OUT] keeps the finished cells.
 # NICE=N: each at that nice level; PROFILE=smoke SEEDS=1: the same grid in minutes (a check of the script).
 set -uo pipefail
@@ -41,6 +41,7 @@ lane2() {
   runit lane2 "random-init random rnd" instruction bc
   runit lane2 "crl random random-init" imagenav bc
   runit lane2 "random-init rnd blind" instruction dagger
+  runit lane2 scratch instruction dagger  # with lane 1: each cell is locked, so the lanes share scratch's seeds
 }
 runit controls random-agent "objectnav imagenav" bc   # the uniform random agent on ObjectNav and ImageNav (evaluation only, ~1 min)
 lane1 &

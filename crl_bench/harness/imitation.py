@@ -36,7 +36,7 @@ import torch
 import torch.nn as nn
 
 from crl_bench.checkpoint import CheckpointError, load_encoder, load_state
-from crl_bench.files import atomic_write_bytes, load_json
+from crl_bench.files import atomic_write_bytes, exclusive, load_json
 from crl_bench.il.config import ILConfig
 
 __all__ = ["SCRATCH", "RANDOM_INIT", "BLIND", "RANDOM_AGENT", "IL_CONTROLS", "SHUFFLED", "ZeroEncoder",
@@ -209,9 +209,28 @@ def _train(cfg: ILConfig, policy, encoder, cell_dir: Path, walks_dir: Path | Non
         env.close()
 
 
+def _finished_cell(cfg: ILConfig, cell_dir: Path) -> dict | None:
+    """A finished cell's ``cell.json`` (None when unfinished); an error when it has another config."""
+    from crl_bench.harness.evaluate import redo_fix
+
+    done = cell_dir / "cell.json"
+    if not done.exists():
+        return None
+    finished = load_json(done, redo_fix(cell_dir))
+    stale = cfg.differences(finished.get("config") or {})
+    if stale:
+        raise ValueError(f"{cell_dir} was finished with another config ({', '.join(stale)} differ); "
+                         f"{redo_fix(cell_dir)}, or give another --out")
+    return finished
+
+
 def run_il_cell(cfg: ILConfig, method: str, encoder_dir: Path | None, cell_dir: Path, architecture: str,
-                progress: bool = True, walks_dir: Path | None = None) -> dict:
+                progress: bool = True, walks_dir: Path | None = None, wait: bool = True) -> dict | None:
     """Train (resuming if interrupted) and evaluate one imitation cell; returns its ``cell.json``.
+
+    A cell is worked on by one process at a time (a lock in its directory: two ``crl-bench run``
+    processes sharing an output directory never train the same cell at once). One that finds it
+    held waits, or with ``wait=False`` returns None at once (the caller comes back to it later).
 
     Args:
         cfg: the cell's settings (task, learner, seed included).
@@ -223,22 +242,31 @@ def run_il_cell(cfg: ILConfig, method: str, encoder_dir: Path | None, cell_dir: 
         walks_dir: the shared cache of the oracle's walks (:mod:`crl_bench.il.walks`) BC and DAgger's
             iteration 0 encode instead of walking the episodes again (``crl-bench run``:
             ``<out>/il_walks``); None walks them live.
+        wait: wait for a cell another process holds (False: return None).
     """
+    cell_dir = Path(cell_dir)
+    finished = _finished_cell(cfg, cell_dir)
+    if finished is not None:
+        return finished
+    with exclusive(cell_dir / ".lock", f"the imitation cell {cell_dir}", wait=wait) as held:
+        if not held:
+            return None
+        finished = _finished_cell(cfg, cell_dir)  # another process may have finished it meanwhile
+        if finished is not None:
+            return finished
+        return _run_il_cell(cfg, method, encoder_dir, cell_dir, architecture, progress, walks_dir)
+
+
+def _run_il_cell(cfg: ILConfig, method: str, encoder_dir: Path | None, cell_dir: Path, architecture: str,
+                 progress: bool, walks_dir: Path | None) -> dict:
+    """:func:`run_il_cell`'s work, under the cell's lock."""
     from crl_bench.harness.evaluate import RandomAgent, redo_fix
     from crl_bench.il.agent import Seq2SeqAgent
     from crl_bench.il.trainer import build_policy
     from crl_bench.pretrain import set_learner_threads
     from crl_bench.registry import task_class
 
-    cell_dir = Path(cell_dir)
     done = cell_dir / "cell.json"
-    if done.exists():
-        finished = load_json(done, redo_fix(cell_dir))
-        stale = cfg.differences(finished.get("config") or {})
-        if stale:
-            raise ValueError(f"{cell_dir} was finished with another config ({', '.join(stale)} differ); "
-                             f"{redo_fix(cell_dir)}, or give another --out")
-        return finished
     start = time.perf_counter()
     set_learner_threads()
     cell_dir.mkdir(parents=True, exist_ok=True)

@@ -245,7 +245,8 @@ def run_imitation(methods: list[str], tasks: list[str], learners: list[str], pro
                          "crl-bench run --learner bc/dagger without torchrun")
     overrides = {**(il_overrides or {}), **({"image_size": image_size} if image_size is not None else {})}
     architecture = get_profile(profile).encoder
-    wanted = set()
+    walks_dir = Path(il_walks) if il_walks is not None else out / "il_walks"
+    wanted, busy = set(), []
     for method in methods:
         enc_dir = None if method in IL_CONTROLS else resolve_encoder(
             method, profile, out, encoder, weights, progress, wandb=wandb, overrides=pretrain_overrides)
@@ -254,9 +255,14 @@ def run_imitation(methods: list[str], tasks: list[str], learners: list[str], pro
                 cfg = get_il_profile(profile, task, learner, **overrides)
                 for seed in range(seeds if seeds is not None else cfg.seeds):
                     cell_dir = cell_dir_of(out, method, task, learner, seed)
-                    run_il_cell(cfg.replace(seed=seed), method, enc_dir, cell_dir, architecture, progress,
-                                walks_dir=Path(il_walks) if il_walks is not None else out / "il_walks")
+                    cell = (cfg.replace(seed=seed), method, enc_dir, cell_dir, architecture, progress, walks_dir)
+                    if run_il_cell(*cell, wait=False) is None:  # another process is on it: come back at the end
+                        print(f"{cell_dir} is being worked on by another process; doing the next cells first",
+                              flush=True)
+                        busy.append(cell)
                     wanted.add(cell_dir.resolve())
+    for cell in busy:  # wait for the cells other processes held
+        run_il_cell(*cell, wait=True)
     cells = [c for c in find_cells([out / "cells"], il=True) if Path(c["_dir"]).resolve() in wanted]
     if distributed.context().is_main:
         write_il_tables(cells, out)

@@ -149,3 +149,35 @@ def test_scratch_trains_its_encoder_end_to_end(tmp_path):
     init = random_init_encoder("small_cnn", 64, 0).state_dict()
     assert set(trained) == set(init)
     assert any(not torch.equal(trained[k], init[k]) for k in init)  # the imitation loss moved it
+
+
+def test_a_cell_another_process_holds_is_done_last(tmp_path, capsys):
+    """Two `crl-bench run` processes sharing --out never train one cell at once: a held cell is
+    left for the end (the others done first), then waited for, and finished once free."""
+    import threading
+    import time
+
+    from crl_bench.files import exclusive
+    from crl_bench.harness.imitation import cell_dir_of, run_il_cell
+    from crl_bench.harness.run import run
+
+    held, other = (cell_dir_of(tmp_path, "random-agent", "objectnav", "bc", s) for s in (0, 1))
+    taken = threading.Event()
+
+    def holder():  # the "other process": holds seed 0 until seed 1 is finished (or 60 s)
+        with exclusive(held / ".lock", "a test"):
+            taken.set()
+            deadline = time.monotonic() + 60
+            while not (other / "cell.json").exists() and time.monotonic() < deadline:
+                time.sleep(0.05)
+
+    thread = threading.Thread(target=holder)
+    thread.start()
+    assert taken.wait(10)
+    cfg = get_il_profile("smoke", "objectnav", "bc")
+    assert run_il_cell(cfg, "random-agent", None, held, "small_cnn", progress=False, wait=False) is None
+    assert not (held / "cell.json").exists()
+    run(["random-agent"], ["objectnav"], profile="smoke", seeds=2, out=tmp_path, progress=False, learners=("bc",))
+    thread.join()
+    assert "being worked on by another process" in capsys.readouterr().out
+    assert (other / "cell.json").stat().st_mtime_ns < (held / "cell.json").stat().st_mtime_ns
