@@ -143,20 +143,25 @@ class PPOTrainer(TrainerCheckpoints):
                 t0 = self._update_start = time.perf_counter()
                 episodes, reward_mean, timing = self.collect(storage)  # logs the previous update's row
                 t1 = time.perf_counter()
+                # the representation step on this rollout, queued before the PPO update so that a
+                # threaded lane runs it beside both the update and the next collection (neither reads
+                # the representation; the lane's order, and so every number, is the same inline)
+                frames, self._last_arrived = self._last_arrived, None
+                rgb, dones = storage.obs["rgb"], storage.dones
+                if self.lane.threaded:  # the lane reads them beside the next collection, which refills storage
+                    rgb, dones = rgb.clone(), dones.clone()
+                step = self.lane.submit(self._representation_step, rgb, dones, frames, reward_mean,
+                                        self.update_idx + 1)
+                t2 = time.perf_counter()  # (inline, the representation step ran in between: its own rep_s)
                 logs = self.update_policy(storage) if self.policy is not None else {}
                 self._check_finite(logs, self.update_idx + 1)
                 self.update_idx += 1
                 self.frames += self.frames_per_update
                 row = {"update": self.update_idx, "frames": self.frames, "reward": reward_mean, "fps": 0.0,
-                       "collect_s": t1 - t0, "learn_s": time.perf_counter() - t1,
+                       "collect_s": t1 - t0, "learn_s": time.perf_counter() - t2,
                        **timing, **{f"episode_{k}": v for k, v in episodes.items()}, **logs}
                 done_updates += 1
-                frames, self._last_arrived = self._last_arrived, None
-                rgb, dones = storage.obs["rgb"], storage.dones
-                if self.lane.threaded:  # the lane reads them beside the next collection, which refills storage
-                    rgb, dones = rgb.clone(), dones.clone()
-                self._pending = (row, t0, self.lane.submit(self._representation_step, rgb, dones, frames,
-                                                           reward_mean, self.update_idx))
+                self._pending = (row, t0, step)
                 storage.after_update()  # (inline, the step has run; threaded, it reads copies)
                 checkpoint = self.update_idx % self.cfg.checkpoint_every == 0 or self.update_idx == self.num_updates
                 stop = stop_after is not None and done_updates >= stop_after
