@@ -32,7 +32,7 @@ for f in $cells; do
   for k in metrics.csv behaviour.json; do if [ -f "$d/$k" ]; then cp "$d/$k" "$DEST/$rel/"; fi; done
 done
 if [ -f "$OUT/wall.txt" ]; then  # append this OUT's lane times to the kept ones (each line once)
-  cat "$DEST/wall.txt" "$OUT/wall.txt" 2>/dev/null | awk '!seen[$0]++' > "$DEST/wall.txt.new"
+  { if [ -f "$DEST/wall.txt" ]; then cat "$DEST/wall.txt"; fi; cat "$OUT/wall.txt"; } | awk '!seen[$0]++' > "$DEST/wall.txt.new"
   mv "$DEST/wall.txt.new" "$DEST/wall.txt"
 fi
 OMP_NUM_THREADS=1 crl-bench table --runs "$DEST" --out "$DIR"
