@@ -49,6 +49,11 @@ def parse_variant(items: list[str]) -> dict:
     return {"name": name, "dir": str(Path(code).resolve()), "env": env, "overrides": overrides}
 
 
+def has_set_flag(code: str) -> bool:
+    """Whether the ``crl-bench pretrain`` of the code in ``code`` takes ``--set KEY=VALUE`` overrides."""
+    return "--set" in (Path(code) / "crl_bench" / "cli.py").read_text()
+
+
 def run_variant(v: dict, method: str, profile: str, updates: int, skip: int, seed: int) -> dict:
     """One run of variant ``v``; its medians, wall time and the code it imported."""
     with tempfile.TemporaryDirectory() as tmp:
@@ -56,14 +61,20 @@ def run_variant(v: dict, method: str, profile: str, updates: int, skip: int, see
         from crl_bench.profiles import get_profile
 
         base = get_profile(profile)
-        sets = {"total_frames": str(updates * base.num_envs * base.rollout_steps), "checkpoint_every": "1000000",
-                **v["overrides"]}
+        frames = updates * base.num_envs * base.rollout_steps
         cmd = ["crl-bench", "pretrain", "--method", method, "--profile", profile, "--seed", str(seed),
-               "--out", str(out), "--set", *[f"{k}={x}" for k, x in sets.items()]]
+               "--out", str(out)]
         env = {**os.environ, "PYTHONPATH": v["dir"], "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS", ""),
                **v["env"]}
         if not env["OMP_NUM_THREADS"]:
             env.pop("OMP_NUM_THREADS")
+        if has_set_flag(v["dir"]):
+            sets = {"total_frames": str(frames), "checkpoint_every": "1000000", **v["overrides"]}
+            cmd += ["--set", *[f"{k}={x}" for k, x in sets.items()]]
+        elif v["overrides"]:
+            raise ValueError(f"variant {v['name']}: its code has no --set flag, so no config fields can be set")
+        else:  # code from before `--set` (e.g. section 10's 725822a): its own frame-budget flag
+            cmd += ["--total-frames", str(frames)]
         t0 = time.perf_counter()
         proc = subprocess.run(cmd, capture_output=True, text=True, env=env)
         wall = time.perf_counter() - t0
