@@ -27,7 +27,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import publish, stamp  # noqa: E402
+from pretrain_ab import pretrain_command  # noqa: E402
 
+REPO = Path(__file__).resolve().parent.parent
 TICK = os.sysconf("SC_CLK_TCK")
 
 
@@ -64,8 +66,7 @@ def measure(method: str, profile: str, frames: int, warmup: float, window: float
     """One run; the per-thread CPU over the window and the run's median frames/s."""
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "run"
-        cmd = ["crl-bench", "pretrain", "--method", method, "--profile", profile, "--out", str(out),
-               "--set", f"total_frames={frames}", "checkpoint_every=1000000"]
+        cmd = pretrain_command(str(REPO), method, profile, 0, out, frames)
         proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         time.sleep(warmup)
         a, t0 = thread_cpu(proc.pid), time.perf_counter()

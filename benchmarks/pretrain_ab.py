@@ -54,6 +54,20 @@ def has_set_flag(code: str) -> bool:
     return "--set" in (Path(code) / "crl_bench" / "cli.py").read_text()
 
 
+def pretrain_command(code: str, method: str, profile: str, seed: int, out: Path, frames: int,
+                     overrides: dict | None = None) -> list[str]:
+    """The ``crl-bench pretrain`` command of a ``frames``-frame run of the code in ``code`` (without
+    checkpoints); ``overrides`` are ``--set`` config fields, which code from before ``--set`` refuses."""
+    overrides = overrides or {}
+    cmd = ["crl-bench", "pretrain", "--method", method, "--profile", profile, "--seed", str(seed), "--out", str(out)]
+    if has_set_flag(code):
+        sets = {"total_frames": str(frames), "checkpoint_every": "1000000", **overrides}
+        return cmd + ["--set", *[f"{k}={x}" for k, x in sets.items()]]
+    if overrides:
+        raise ValueError(f"the code in {code} has no --set flag, so no config fields can be set")
+    return cmd + ["--total-frames", str(frames)]  # code from before `--set` (e.g. section 10's 725822a)
+
+
 def run_variant(v: dict, method: str, profile: str, updates: int, skip: int, seed: int) -> dict:
     """One run of variant ``v``; its medians, wall time and the code it imported."""
     with tempfile.TemporaryDirectory() as tmp:
@@ -61,20 +75,12 @@ def run_variant(v: dict, method: str, profile: str, updates: int, skip: int, see
         from crl_bench.profiles import get_profile
 
         base = get_profile(profile)
-        frames = updates * base.num_envs * base.rollout_steps
-        cmd = ["crl-bench", "pretrain", "--method", method, "--profile", profile, "--seed", str(seed),
-               "--out", str(out)]
+        cmd = pretrain_command(v["dir"], method, profile, seed, out, updates * base.num_envs * base.rollout_steps,
+                               v["overrides"])
         env = {**os.environ, "PYTHONPATH": v["dir"], "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS", ""),
                **v["env"]}
         if not env["OMP_NUM_THREADS"]:
             env.pop("OMP_NUM_THREADS")
-        if has_set_flag(v["dir"]):
-            sets = {"total_frames": str(frames), "checkpoint_every": "1000000", **v["overrides"]}
-            cmd += ["--set", *[f"{k}={x}" for k, x in sets.items()]]
-        elif v["overrides"]:
-            raise ValueError(f"variant {v['name']}: its code has no --set flag, so no config fields can be set")
-        else:  # code from before `--set` (e.g. section 10's 725822a): its own frame-budget flag
-            cmd += ["--total-frames", str(frames)]
         t0 = time.perf_counter()
         proc = subprocess.run(cmd, capture_output=True, text=True, env=env)
         wall = time.perf_counter() - t0
