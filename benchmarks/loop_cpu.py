@@ -1,7 +1,7 @@
 """Where the CPU of the whole pretraining loop goes: per thread, per update (Linux ``/proc``).
 
-Runs ``crl-bench pretrain`` (the user's command) and, after ``--warmup`` seconds (start-up and the
-held-out frames' first render), reads the CPU time of every thread of the learner process and of
+Runs ``crl-bench pretrain`` (the user's command) and, once ``--warmup`` updates are logged (after
+the start-up and the held-out frames' first render), reads the CPU time of every thread of the learner process and of
 its descendants (the env workers, their lavapipe threads) over a ``--window`` of seconds. The
 frames done in the window come from the run's own ``metrics.csv`` (its median frames/s), so each
 thread's CPU is also given per update. The sum over threads, divided by the machine's cores and
@@ -62,13 +62,21 @@ def thread_cpu(pid: int) -> dict[tuple[int, int, str], float]:
     return cpu
 
 
-def measure(method: str, profile: str, frames: int, warmup: float, window: float) -> dict:
+def _updates_done(out: Path) -> int:
+    try:
+        return max(0, len((out / "metrics.csv").read_text().splitlines()) - 1)
+    except OSError:
+        return 0
+
+
+def measure(method: str, profile: str, frames: int, warmup: int, window: float) -> dict:
     """One run; the per-thread CPU over the window and the run's median frames/s."""
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "run"
         cmd = pretrain_command(str(REPO), method, profile, 0, out, frames)
         proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-        time.sleep(warmup)
+        while _updates_done(out) < warmup and proc.poll() is None:  # start-up (the held-out frames) done
+            time.sleep(0.5)
         a, t0 = thread_cpu(proc.pid), time.perf_counter()
         time.sleep(window)
         b, t1 = thread_cpu(proc.pid), time.perf_counter()
@@ -113,7 +121,7 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--method", default="crl")
     p.add_argument("--profile", default="small")
     p.add_argument("--frames", type=int, default=12288, help="the run's frame budget (long enough to cover the window)")
-    p.add_argument("--warmup", type=float, default=35.0, help="seconds before the window opens")
+    p.add_argument("--warmup", type=int, default=3, help="updates logged before the window opens")
     p.add_argument("--window", type=float, default=30.0, help="seconds of CPU accounting")
     p.add_argument("--json", type=Path, default=None)
     args = p.parse_args(argv)
