@@ -157,10 +157,14 @@ def exploration_summary(run_dirs: list[Path], last_fraction: float = 0.2) -> tup
                 tail = [y for x, y in zip(xs, ys) if x > (1 - last_fraction) * top]
                 if tail:
                     per_key.setdefault(k, []).append(sum(tail) / len(tail))
-        out[label] = {"runs": len(runs), **{k: mean_se(v) for k, v in per_key.items()}}
+        stats = {k: mean_se(v) for k, v in per_key.items()}
+        for st in stats.values():  # one run: no standard error (None in the JSON, "–" in the table)
+            st["se"] = st["se"] if st["n"] > 1 else None
+        out[label] = {"runs": len(runs), **stats}
     keys = [k for k in SUMMARY_KEYS if any(k in v for v in out.values())]
     lines = ["| method | runs | " + " | ".join(keys) + " |", "|---|---:|" + "---:|" * len(keys)]
     for label, v in out.items():
-        cells = [f"{v[k]['mean']:.3f} ({v[k]['se']:.3f})" if k in v else "–" for k in keys]
+        cells = [f"{v[k]['mean']:.3f} ({'–' if v[k]['se'] is None else format(v[k]['se'], '.3f')})" if k in v
+                 else "–" for k in keys]
         lines.append(f"| {label} | {v['runs']} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n", out

@@ -60,4 +60,5 @@ def test_diagnostics_plot_and_summary_over_seeds(tmp_path):
     # last 20% of 1000 frames: updates 9 and 10 -> per seed 9.5 and 11.5; mean 10.5, se 1.0
     assert numbers["crl"]["runs"] == 2 and tiles["mean"] == 10.5 and abs(tiles["se"] - 1.0) < 1e-12
     assert numbers["random"]["episode_tiles_visited"]["mean"] == 14.5
-    assert "| crl | 2 |" in text and "10.500 (1.000)" in text
+    assert numbers["random"]["episode_tiles_visited"]["se"] is None  # one run: no standard error
+    assert "| crl | 2 |" in text and "10.500 (1.000)" in text and "| random | 1 | 14.500 (–) |" in text
