@@ -51,7 +51,7 @@ def thread_cpu(pid: int) -> dict[tuple[int, int, str], float]:
     """CPU seconds (user + system) of every thread of ``pid`` and its descendants: {(pid, tid, name): s}."""
     cpu = {}
     for p in descendants(pid):
-        for task in Path(f"/proc/{p}/task").glob("*") if Path(f"/proc/{p}/task").exists() else []:
+        for task in Path(f"/proc/{p}/task").glob("*"):  # nothing once the process is gone
             try:
                 stat = (task / "stat").read_text()
             except OSError:

@@ -19,6 +19,7 @@ Example (today's code in /tmp/old, this checkout, in sequence and with the overl
 from __future__ import annotations
 
 import argparse
+import ast
 import csv
 import json
 import os
@@ -50,8 +51,11 @@ def parse_variant(items: list[str]) -> dict:
 
 
 def has_set_flag(code: str) -> bool:
-    """Whether the ``crl-bench pretrain`` of the code in ``code`` takes ``--set KEY=VALUE`` overrides."""
-    return "--set" in (Path(code) / "crl_bench" / "cli.py").read_text()
+    """Whether the ``crl-bench pretrain`` of the code in ``code`` takes ``--set KEY=VALUE`` overrides:
+    its ``pretrain`` function in ``crl_bench/cli.py`` has a ``set`` parameter (tyro makes it the flag)."""
+    tree = ast.parse((Path(code) / "crl_bench" / "cli.py").read_text())
+    return any(isinstance(node, ast.FunctionDef) and node.name == "pretrain"
+               and any(a.arg == "set" for a in node.args.args + node.args.kwonlyargs) for node in ast.walk(tree))
 
 
 def pretrain_command(code: str, method: str, profile: str, seed: int, out: Path, frames: int,
