@@ -3,6 +3,9 @@
 A row is written once, in one transaction, after its evaluation finished: a crash mid-evaluation
 leaves no half row (the finished cells stay on disk and the next ``submit`` resumes them). Writers
 wait for each other (``busy_timeout``), so two submissions evaluated at the same time both land.
+Switching a new file to WAL is the one step SQLite answers "locked" at once instead of waiting
+(its deadlock rule: the switch needs an exclusive lock while another connection is writing), so
+``connect`` retries that step until ``BUSY_SECONDS`` have passed.
 Each row keeps its provenance: the weights' sha256, the code version, the profile, the suite
 version, the date, and every metric (JSON).
 """
@@ -10,7 +13,9 @@ version, the date, and every metric (JSON).
 from __future__ import annotations
 
 import json
+import random
 import sqlite3
+import time
 from contextlib import closing
 from datetime import datetime, timezone
 from pathlib import Path
@@ -31,6 +36,7 @@ CREATE TABLE IF NOT EXISTS submissions (
     UNIQUE (name, sha256, suite_version)
 )
 """
+BUSY_SECONDS = 60.0  # how long a writer waits for another before it gives up
 COLUMNS = ("id", "name", "sha256", "architecture", "input_size", "code_version", "profile", "suite_version",
            "created", "baseline", "metrics")
 
@@ -43,11 +49,22 @@ def connect(path: str | Path) -> sqlite3.Connection:
     """Open (creating) the database at ``path`` in WAL mode."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    con = sqlite3.connect(path, timeout=60.0, isolation_level=None)
-    con.execute("PRAGMA journal_mode=WAL")
-    con.execute("PRAGMA busy_timeout=60000")
-    con.execute(SCHEMA)
-    return con
+    con = sqlite3.connect(path, timeout=BUSY_SECONDS, isolation_level=None)
+    deadline = time.monotonic() + BUSY_SECONDS
+    while True:
+        try:
+            if con.execute("PRAGMA journal_mode").fetchone()[0] != "wal":
+                con.execute("PRAGMA journal_mode=WAL")
+            con.execute(SCHEMA)
+            return con
+        except sqlite3.OperationalError as e:
+            if "locked" not in str(e) or time.monotonic() > deadline:
+                con.close()
+                if "locked" in str(e):
+                    raise StoreError(f"{path} stayed locked by another writer for {BUSY_SECONDS:.0f} s: wait for "
+                                     "the other submission to finish, then run this again") from e
+                raise
+            time.sleep(0.02 + 0.05 * random.random())
 
 
 def add(path: str | Path, row: dict) -> int:

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import json
 import multiprocessing as mp
+import sqlite3
+import threading
 from html.parser import HTMLParser
 
 import pytest
@@ -96,6 +98,37 @@ def test_concurrent_writers_both_land(tmp_path):
     assert len(store.rows(db, "v")) == 20
     with pytest.raises(store.StoreError, match="no submission with id 999"):
         store.remove(db, 999)
+
+
+def _held(db, seconds):
+    """Another writer holding a write lock on a new rollback-journal file for ``seconds``: SQLite
+    answers a switch to WAL meanwhile with "locked" at once, without waiting (its deadlock rule)."""
+    holder = sqlite3.connect(db, isolation_level=None, check_same_thread=False)
+    holder.execute("CREATE TABLE other (x)")
+    holder.execute("BEGIN IMMEDIATE")
+    timer = threading.Timer(seconds, lambda: (holder.execute("COMMIT"), holder.close()))
+    timer.start()
+    return timer
+
+
+def test_connect_waits_for_a_writer_while_it_switches_a_new_file_to_wal(tmp_path):
+    db = tmp_path / "lb.sqlite"
+    timer = _held(db, 0.3)
+    con = store.connect(db)
+    timer.join()
+    assert con.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
+    con.close()
+    assert store.add(db, {"name": "a", "sha256": "s", "architecture": "a", "input_size": 64, "code_version": "c",
+                          "profile": "p", "suite_version": "v", "metrics": {}}) == 1
+
+
+def test_connect_names_a_lock_that_outlasts_the_wait(tmp_path, monkeypatch):
+    monkeypatch.setattr(store, "BUSY_SECONDS", 0.2)
+    db = tmp_path / "lb.sqlite"
+    timer = _held(db, 1.5)
+    with pytest.raises(store.StoreError, match="stayed locked by another writer"):
+        store.connect(db)
+    timer.join()
 
 
 class _Cells(HTMLParser):
