@@ -137,10 +137,12 @@ def plot_diagnostics(run_dirs: list[Path], out: Path, panels=DIAGNOSTIC_PANELS) 
     return save_figure(fig, out)
 
 
-SUMMARY_KEYS = ("episode_tiles_visited", "episode_length", "contrastive_loss", "crl_reward_rollout",
-                "crl_reward_heldout", "crl_reward_aug_std", "crl_reward_frame_std", "same_frame",
+SUMMARY_KEYS = ("episode_tiles_visited", "episode_length", "tiles_per_250_steps", "contrastive_loss",
+                "crl_reward_rollout", "crl_reward_heldout", "crl_reward_aug_std", "crl_reward_frame_std", "same_frame",
                 "blocked_forward", "pitch_at_limit", "act_STOP", "act_MOVE_FORWARD", "pixel_diversity")
-"""Columns :func:`exploration_summary` reports."""
+"""Columns :func:`exploration_summary` reports. ``tiles_per_250_steps`` is derived, per run: the
+window's mean tiles per episode over its mean episode length, x 250 (an exploration episode), so
+an agent whose episodes end early (pointnav's STOP) compares with the explorers per step."""
 
 
 def exploration_summary(run_dirs: list[Path], last_fraction: float = 0.2) -> tuple[str, dict]:
@@ -152,11 +154,16 @@ def exploration_summary(run_dirs: list[Path], last_fraction: float = 0.2) -> tup
         per_key: dict[str, list[float]] = {}
         for rows in runs:
             top = max(float(r["frames"]) for r in rows)
+            run: dict[str, float] = {}
             for k in SUMMARY_KEYS:
                 xs, ys = _series(rows, k)
                 tail = [y for x, y in zip(xs, ys) if x > (1 - last_fraction) * top]
                 if tail:
-                    per_key.setdefault(k, []).append(sum(tail) / len(tail))
+                    run[k] = sum(tail) / len(tail)
+            if run.get("episode_length"):
+                run["tiles_per_250_steps"] = 250 * run.get("episode_tiles_visited", 0.0) / run["episode_length"]
+            for k, v in run.items():
+                per_key.setdefault(k, []).append(v)
         stats = {k: mean_se(v) for k, v in per_key.items()}
         for st in stats.values():  # one run: no standard error (None in the JSON, "–" in the table)
             st["se"] = st["se"] if st["n"] > 1 else None

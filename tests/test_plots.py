@@ -37,12 +37,13 @@ def test_not_a_run_dir(tmp_path):
 def _diag_run(path, method, seed_offset, n=10):
     path.mkdir()
     (path / "config.json").write_text(json.dumps({"method": method}))
-    keys = ["update", "frames", "episode_tiles_visited", "crl_reward_rollout", "crl_reward_heldout", "same_frame"]
+    keys = ["update", "frames", "episode_tiles_visited", "episode_length", "crl_reward_rollout", "crl_reward_heldout",
+            "same_frame"]
     with open(path / "metrics.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=keys)
         w.writeheader()
         for i in range(1, n + 1):
-            w.writerow({"update": i, "frames": 100 * i, "episode_tiles_visited": i + seed_offset,
+            w.writerow({"update": i, "frames": 100 * i, "episode_tiles_visited": i + seed_offset, "episode_length": 50,
                         "crl_reward_rollout": 0.1, "crl_reward_heldout": 0.2, "same_frame": 0.5})
 
 
@@ -61,4 +62,8 @@ def test_diagnostics_plot_and_summary_over_seeds(tmp_path):
     assert numbers["crl"]["runs"] == 2 and tiles["mean"] == 10.5 and abs(tiles["se"] - 1.0) < 1e-12
     assert numbers["random"]["episode_tiles_visited"]["mean"] == 14.5
     assert numbers["random"]["episode_tiles_visited"]["se"] is None  # one run: no standard error
-    assert "| crl | 2 |" in text and "10.500 (1.000)" in text and "| random | 1 | 14.500 (–) |" in text
+    # per step, as if the episodes were 250 steps long: 250 / 50 x (9.5, 11.5) -> 52.5 (5.0)
+    per_step = numbers["crl"]["tiles_per_250_steps"]
+    assert per_step["mean"] == 52.5 and abs(per_step["se"] - 5.0) < 1e-12
+    assert "| crl | 2 |" in text and "10.500 (1.000)" in text
+    assert "| random | 1 | 14.500 (–) | 50.000 (–) | 72.500 (–) |" in text
