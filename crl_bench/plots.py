@@ -160,8 +160,8 @@ def exploration_summary(run_dirs: list[Path], last_fraction: float = 0.2) -> tup
                 tail = [y for x, y in zip(xs, ys) if x > (1 - last_fraction) * top]
                 if tail:
                     run[k] = sum(tail) / len(tail)
-            if run.get("episode_length"):
-                run["tiles_per_250_steps"] = 250 * run.get("episode_tiles_visited", 0.0) / run["episode_length"]
+            if run.get("episode_length") and "episode_tiles_visited" in run:
+                run["tiles_per_250_steps"] = 250 * run["episode_tiles_visited"] / run["episode_length"]
             for k, v in run.items():
                 per_key.setdefault(k, []).append(v)
         stats = {k: mean_se(v) for k, v in per_key.items()}

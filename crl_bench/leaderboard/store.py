@@ -58,12 +58,13 @@ def connect(path: str | Path) -> sqlite3.Connection:
             con.execute(SCHEMA)
             return con
         except sqlite3.OperationalError as e:
-            if "locked" not in str(e) or time.monotonic() > deadline:
+            if "locked" not in str(e):
                 con.close()
-                if "locked" in str(e):
-                    raise StoreError(f"{path} stayed locked by another writer for {BUSY_SECONDS:.0f} s: wait for "
-                                     "the other submission to finish, then run this again") from e
                 raise
+            if time.monotonic() > deadline:
+                con.close()
+                raise StoreError(f"{path} stayed locked by another writer for {BUSY_SECONDS:.0f} s: wait for "
+                                 "the other submission to finish, then run this again") from e
             time.sleep(0.02 + 0.05 * random.random())
 
 

@@ -80,10 +80,14 @@ def test_size_limit(tmp_path, monkeypatch):
         V.check(encoder_dir(tmp_path / "sub"))
 
 
+def _row(name, metrics):
+    return {"name": name, "sha256": "s", "architecture": "a", "input_size": 64, "code_version": "c", "profile": "p",
+            "suite_version": "v", "metrics": metrics}
+
+
 def _writer(db, k):
     for i in range(10):
-        store.add(db, {"name": f"w{k}-{i}", "sha256": "s", "architecture": "a", "input_size": 64, "code_version": "c",
-                       "profile": "p", "suite_version": "v", "metrics": {"m": float(i)}})
+        store.add(db, _row(f"w{k}-{i}", {"m": float(i)}))
 
 
 def test_concurrent_writers_both_land(tmp_path):
@@ -118,8 +122,7 @@ def test_connect_waits_for_a_writer_while_it_switches_a_new_file_to_wal(tmp_path
     timer.join()
     assert con.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
     con.close()
-    assert store.add(db, {"name": "a", "sha256": "s", "architecture": "a", "input_size": 64, "code_version": "c",
-                          "profile": "p", "suite_version": "v", "metrics": {}}) == 1
+    assert store.add(db, _row("a", {})) == 1
 
 
 def test_connect_names_a_lock_that_outlasts_the_wait(tmp_path, monkeypatch):
