@@ -137,12 +137,30 @@ def plot_diagnostics(run_dirs: list[Path], out: Path, panels=DIAGNOSTIC_PANELS) 
     return save_figure(fig, out)
 
 
-SUMMARY_KEYS = ("episode_tiles_visited", "episode_length", "tiles_per_250_steps", "contrastive_loss",
+SUMMARY_KEYS = ("episode_tiles_visited", "episode_length", "tiles_per_250_steps", "forward_moves_per_episode",
+                "tiles_per_forward_move", "contrastive_loss",
                 "crl_reward_rollout", "crl_reward_heldout", "crl_reward_aug_std", "crl_reward_frame_std", "same_frame",
                 "blocked_forward", "pitch_at_limit", "act_STOP", "act_MOVE_FORWARD", "pixel_diversity")
 """Columns :func:`exploration_summary` reports. ``tiles_per_250_steps`` is derived, per run: the
 window's mean tiles per episode over its mean episode length, x 250 (an exploration episode), so
-an agent whose episodes end early (pointnav's STOP) compares with the explorers per step."""
+an agent whose episodes end early (pointnav's STOP) compares with the explorers per step.
+``forward_moves_per_episode`` is the window's mean share of steps that were unblocked forward moves
+(per update: MOVE_FORWARD share x (1 - blocked share)) x its mean episode length; ``tiles_per_forward_move`` is the tiles per
+episode over those moves. Together they split a tile gap into "moved less" and "moved onto
+tiles already visited"."""
+
+
+def _with_moved_share(row: dict) -> dict:
+    """``row`` with ``moved_share``: the update's share of steps that were unblocked forward moves
+    (taken per update, not from window means: the two shares move together over training)."""
+    forward, blocked = row.get("act_MOVE_FORWARD", ""), row.get("blocked_forward", "")
+    if forward in ("", None):
+        return row
+    if float(forward) == 0:
+        return {**row, "moved_share": 0.0}
+    if blocked in ("", None) or float(blocked) != float(blocked):
+        return row
+    return {**row, "moved_share": float(forward) * (1 - float(blocked))}
 
 
 def exploration_summary(run_dirs: list[Path], last_fraction: float = 0.2) -> tuple[str, dict]:
@@ -154,14 +172,20 @@ def exploration_summary(run_dirs: list[Path], last_fraction: float = 0.2) -> tup
         per_key: dict[str, list[float]] = {}
         for rows in runs:
             top = max(float(r["frames"]) for r in rows)
+            rows = [_with_moved_share(r) for r in rows]
             run: dict[str, float] = {}
-            for k in SUMMARY_KEYS:
+            for k in (*SUMMARY_KEYS, "moved_share"):
                 xs, ys = _series(rows, k)
                 tail = [y for x, y in zip(xs, ys) if x > (1 - last_fraction) * top]
                 if tail:
                     run[k] = sum(tail) / len(tail)
             if run.get("episode_length") and "episode_tiles_visited" in run:
                 run["tiles_per_250_steps"] = 250 * run["episode_tiles_visited"] / run["episode_length"]
+            moved = run.pop("moved_share", None)
+            if moved is not None and "episode_length" in run:
+                run["forward_moves_per_episode"] = moved * run["episode_length"]
+                if moved > 0 and "episode_tiles_visited" in run:
+                    run["tiles_per_forward_move"] = run["episode_tiles_visited"] / run["forward_moves_per_episode"]
             for k, v in run.items():
                 per_key.setdefault(k, []).append(v)
         stats = {k: mean_se(v) for k, v in per_key.items()}
