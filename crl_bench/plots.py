@@ -144,10 +144,10 @@ SUMMARY_KEYS = ("episode_tiles_visited", "episode_length", "tiles_per_250_steps"
 """Columns :func:`exploration_summary` reports. ``tiles_per_250_steps`` is derived, per run: the
 window's mean tiles per episode over its mean episode length, x 250 (an exploration episode), so
 an agent whose episodes end early (pointnav's STOP) compares with the explorers per step.
-``forward_moves_per_episode`` is the window's mean share of steps that were unblocked forward moves
-(per update: MOVE_FORWARD share x (1 - blocked share)) x its mean episode length; ``tiles_per_forward_move`` is the tiles per
-episode over those moves. Together they split a tile gap into "moved less" and "moved onto
-tiles already visited"."""
+``forward_moves_per_episode`` is the window's mean share of steps that were unblocked forward
+moves (per update: MOVE_FORWARD share x (1 - blocked share)) x its mean episode length;
+``tiles_per_forward_move`` is the tiles per episode over those moves. Together they split a tile
+gap into "moved less" and "moved onto tiles already visited"."""
 
 
 def _with_moved_share(row: dict) -> dict:
