@@ -147,7 +147,7 @@ an agent whose episodes end early (pointnav's STOP) compares with the explorers 
 ``forward_moves_per_episode`` is the window's mean share of steps that were unblocked forward
 moves (per update: MOVE_FORWARD share x (1 - blocked share)) x its mean episode length;
 ``tiles_per_forward_move`` is the tiles per episode over those moves. Together they split a tile
-gap into "moved less" and "moved onto tiles already visited"."""
+gap into "moved less" and "fewer new tiles per move" (more moves onto floor already covered)."""
 
 
 def _with_moved_share(row: dict) -> dict:

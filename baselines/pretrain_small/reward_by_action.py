@@ -159,6 +159,8 @@ def main(argv: list[str] | None = None) -> str:
                                                  zip((*GROUPS, *PITCH, *DIFFS), np.nanmean(per_house, 0))),
               file=sys.stderr, flush=True)
         by_method[method].append(per_house)
+    if not by_method:
+        raise ValueError(f"none of {', '.join(map(str, args.runs))} has a SimCLR model (crl, random, counts, atc)")
     head = " | ".join(f"{k} (n={counts.get(k, 0)})" for k in GROUPS + PITCH)
     lines = [f"| method | runs | {head} | " + " | ".join(DIFFS) + " |",
              "|---|---:|" + "---:|" * (len(GROUPS) + len(PITCH) + len(DIFFS))]
