@@ -110,25 +110,29 @@ DIFFS = {"turn - forward, moved": ("turn", "forward, moved"),
 def house_means(r: np.ndarray, groups: list[tuple[str, str, int]]) -> np.ndarray:
     """(houses, columns) mean reward of each group of GROUPS and PITCH, then each of DIFFS, per house
     (NaN where a house has no step of a group)."""
-    houses = sorted({x[2] for x in groups})
-    out = np.full((len(houses), len(GROUPS) + len(PITCH) + len(DIFFS)), np.nan)
-    for i, h in enumerate(houses):
-        sel = [x[2] == h for x in groups]
+    did, pitch, house = (np.array(c) for c in zip(*groups))
+    out = []
+    for h in np.unique(house):
         col = {}
-        for j, keys in ((0, GROUPS), (1, PITCH)):
-            g = np.array([x[j] for x in groups])[sel]
-            col.update({k: float(r[sel][g == k].mean()) if (g == k).any() else np.nan for k in keys})
+        for labels, keys in ((did, GROUPS), (pitch, PITCH)):
+            for k in keys:
+                sel = (house == h) & (labels == k)
+                col[k] = float(r[sel].mean()) if sel.any() else np.nan
         col.update({name: col[a] - col[b] for name, (a, b) in DIFFS.items()})
-        out[i] = [col[k] for k in (*GROUPS, *PITCH, *DIFFS)]
-    return out
+        out.append([col[k] for k in (*GROUPS, *PITCH, *DIFFS)])
+    return np.array(out)
 
 
 def _cell(xs) -> str:
+    """``mean (SE)`` of the non-NaN values (``crl_bench.bootstrap.mean_se``); "–" for none, and for
+    the SE of one value."""
+    from crl_bench.bootstrap import mean_se
+
     xs = [x for x in xs if x == x]
     if not xs:
         return "–"
-    se = np.std(xs, ddof=1) / np.sqrt(len(xs)) if len(xs) > 1 else None
-    return f"{np.mean(xs):.4f} ({'–' if se is None else f'{se:.4f}'})"
+    st = mean_se(xs)
+    return f"{st['mean']:.4f} ({'–' if st['n'] < 2 else format(st['se'], '.4f')})"
 
 
 def main(argv: list[str] | None = None) -> str:
@@ -141,9 +145,8 @@ def main(argv: list[str] | None = None) -> str:
     p.add_argument("--seed", type=int, default=0)
     args = p.parse_args(argv)
     torch.set_num_threads(1)
-    walks: dict[int, tuple[np.ndarray, list[str]]] = {}
+    walks: dict[int, tuple[np.ndarray, list[tuple[str, str, int]]]] = {}
     by_method: dict[str, list[np.ndarray]] = defaultdict(list)
-    counts: dict[str, int] = {}
     for run in args.runs:
         loaded = load_model(run)
         if loaded is None:
@@ -153,7 +156,6 @@ def main(argv: list[str] | None = None) -> str:
         if size not in walks:  # one walk per image size, the same for every run
             walks[size] = walk(size, args.split, args.houses, args.steps, args.seed)
         frames, groups = walks[size]
-        counts = {k: sum(k in x for x in groups) for k in GROUPS + PITCH}
         per_house = house_means(rewards(model, frames, args.draws, args.seed), groups)
         print(f"{run} ({method}): " + ", ".join(f"{k} {v:.4f}" for k, v in
                                                  zip((*GROUPS, *PITCH, *DIFFS), np.nanmean(per_house, 0))),
@@ -161,7 +163,8 @@ def main(argv: list[str] | None = None) -> str:
         by_method[method].append(per_house)
     if not by_method:
         raise ValueError(f"none of {', '.join(map(str, args.runs))} has a SimCLR model (crl, random, counts, atc)")
-    head = " | ".join(f"{k} (n={counts.get(k, 0)})" for k in GROUPS + PITCH)
+    counts = {k: sum(k in x for x in groups) for k in GROUPS + PITCH}  # the (last) walk's steps
+    head = " | ".join(f"{k} (n={counts[k]})" for k in GROUPS + PITCH)
     lines = [f"| method | runs | {head} | " + " | ".join(DIFFS) + " |",
              "|---|---:|" + "---:|" * (len(GROUPS) + len(PITCH) + len(DIFFS))]
     for method, per in sorted(by_method.items()):
