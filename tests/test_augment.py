@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 import torchvision.transforms.v2.functional as TF
+from tolerance import assert_same_sum, elementwise_atol
 
 from crl_bench.augment import (
     RandomShift,
@@ -40,7 +41,7 @@ def test_shapes_dtype_range():
 def test_per_sample_parameters_differ():
     x = _images(1).expand(2, -1, -1, -1).contiguous()
     y = SimCLRAugment()(x, _gen(3))
-    assert not torch.allclose(y[0], y[1])
+    assert (y[0] - y[1]).abs().max() > 0.05  # different crops and colours, not rounding
 
 
 def test_deterministic_with_seed():
@@ -53,24 +54,31 @@ def test_deterministic_with_seed():
     assert torch.equal(v1, a) and not torch.equal(v1, v2)
 
 
+def _grid_atol(x: torch.Tensor) -> float:
+    """Rounding of the crop's ``affine_grid`` + bilinear ``grid_sample``: sampling coordinates of up
+    to the image width, each off by a few operations' rounding, move a value in [0, 1] by at most
+    that much (its neighbours differ by at most 1), plus the 4-term weighted sum (tests/tolerance.py)."""
+    return elementwise_atol(8, max(x.shape[-2:])) + elementwise_atol(4, 1.0)
+
+
 def test_identity_when_everything_off():
     x = _images(4, 16, 16)
     y = SimCLRAugment(SimCLRAugmentConfig(**IDENTITY))(x, _gen())
-    torch.testing.assert_close(y, x, atol=1e-5, rtol=0)
+    torch.testing.assert_close(y, x, atol=_grid_atol(x), rtol=0)
 
 
 def test_flip_only_equals_torch_flip():
     x = _images(4)
     y = SimCLRAugment(SimCLRAugmentConfig(**{**IDENTITY, "flip_prob": 1.0}))(x, _gen())
-    torch.testing.assert_close(y, torch.flip(x, dims=[-1]), atol=1e-5, rtol=0)
+    torch.testing.assert_close(y, torch.flip(x, dims=[-1]), atol=_grid_atol(x), rtol=0)
 
 
 def test_grayscale_gives_equal_channels():
     x = _images(4)
     y = SimCLRAugment(SimCLRAugmentConfig(**{**IDENTITY, "grayscale_prob": 1.0}))(x, _gen())
-    assert torch.allclose(y[:, 0], y[:, 1]) and torch.allclose(y[:, 1], y[:, 2])
+    assert torch.equal(y[:, 0], y[:, 1]) and torch.equal(y[:, 1], y[:, 2])  # exact: one gray channel, expanded
     lum = 0.299 * x[:, 0] + 0.587 * x[:, 1] + 0.114 * x[:, 2]
-    torch.testing.assert_close(y[:, 0], lum, atol=1e-5, rtol=0)
+    torch.testing.assert_close(y[:, 0], lum, atol=_grid_atol(x) + elementwise_atol(5, 1.0), rtol=0)
 
 
 def test_colour_jitter_changes_image():
@@ -95,12 +103,15 @@ def test_colour_ops_match_torchvision():
         factors[:, op] = value
         y = _colour_ops(x, factors, [op])
         ref = fn(x, value)
-        # torchvision's grayscale weights are 0.2989/0.587/0.114 (ours 0.299): 1e-4 differences
+        # Not rounding: torchvision's grayscale weights are 0.2989/0.587/0.114 (ours 0.299), so
+        # contrast and saturation differ by 1e-4 x gray x |1 - factor| <= 1e-4 (factors 0.4 and
+        # 1.8); 2e-4 bounds that plus the rounding of ~20 float32 operations (< 1e-5).
         torch.testing.assert_close(y, ref, atol=2e-4, rtol=0, msg=f"op {op} value {value}")
     # per-sample parameters: each sample gets its own hue shift
     factors = torch.tensor([[1.0, 1.0, 1.0, 0.1], [1.0, 1.0, 1.0, -0.2]])
     y = _colour_ops(x[:2], factors, [3])
-    torch.testing.assert_close(y[1], TF.adjust_hue(x[1], -0.2), atol=1e-5, rtol=0)
+    # the same RGB -> HSV -> RGB rotation written two ways: ~20 float32 operations on values in [0, 6]
+    torch.testing.assert_close(y[1], TF.adjust_hue(x[1], -0.2), atol=elementwise_atol(20, 6.0), rtol=0)
 
 
 def test_crop_boxes_follow_config():
@@ -118,9 +129,11 @@ def test_uint8_hwc_matches_float_chw():
     u8 = torch.randint(0, 256, (4, 16, 16, 3), dtype=torch.uint8, generator=_gen())
     xf = u8.permute(0, 3, 1, 2).float() / 255.0
     aug = SimCLRAugment()
-    torch.testing.assert_close(aug(u8, _gen(1)), aug(xf, _gen(1)))
-    torch.testing.assert_close(aug(u8.permute(0, 3, 1, 2), _gen(1)), aug(xf, _gen(1)))
-    torch.testing.assert_close(to_float_chw(u8), xf)
+    assert torch.equal(to_float_chw(u8), xf)  # exact: the same division
+    assert torch.equal(aug(u8, _gen(1)), aug(xf, _gen(1)))  # exact: the same values and draws
+    # a channels-first view of HWC memory: the contrast op's mean over the 16 x 16 gray pixels may add
+    # in another order (tests/tolerance.py)
+    assert_same_sum(aug(u8.permute(0, 3, 1, 2), _gen(1)), aug(xf, _gen(1)), [16 * 16])
 
 
 @pytest.mark.parametrize(

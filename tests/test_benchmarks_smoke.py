@@ -53,6 +53,7 @@ def test_env_speed_runs_end_to_end(env_speed, tmp_path):
     assert r["raw"]["shader_pack"] == r["shader"] == "lambert"  # the default shader
     assert r["env"]["rgb_shape"] == [1, 32, 32, 3]
     # the raw loop replayed the env's camera poses: its last frame is the env's last observation
+    # the same picture: equal uint8 pixels, whose float64 means can differ only in summation order
     assert r["raw"]["mean_pixel"] == pytest.approx(r["env"]["mean_pixel"], abs=1e-6)
     assert math.isfinite(r["ratio_env_over_raw"]) and r["ratio_env_over_raw"] > 0
     assert json.loads(out.read_text())["results"][0]["size"] == 32

@@ -281,7 +281,7 @@ def test_save_state_round_trips_model_optimizer_and_scalars(tmp_path):
     assert opt2.param_groups[0]["lr"] == 1e-3 and opt2.param_groups[0]["eps"] == 1e-5
     rms2 = RunningMeanStd((3,))
     rms2.load_state_dict(loaded["rms"])
-    torch.testing.assert_close(rms2.mean, rms.mean)
+    assert torch.equal(rms2.mean, rms.mean)  # exact: a saved and loaded copy
 
     # one more identical step on both gives identical parameters
     x = torch.randn(8, 4)

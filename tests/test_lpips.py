@@ -25,8 +25,10 @@ def test_distance_properties(weights):
     x, y = torch.rand(3, 3, 64, 64, generator=g), torch.rand(3, 3, 64, 64, generator=g)
     d = lp(x, y)
     assert d.shape == (3,) and (d > 0).all()
-    assert torch.allclose(lp(x, x), torch.zeros(3), atol=1e-6)
-    assert torch.allclose(d, lp(y, x), atol=1e-6)
+    # exact: each input goes through the network on its own, so d(x, x) subtracts equal bits and
+    # d(y, x) squares the same differences negated
+    assert torch.equal(lp(x, x), torch.zeros(3))
+    assert torch.equal(d, lp(y, x))
     assert float(lp(x, x * 0.95 + 0.025).mean()) < float(d.mean())  # a slight change is nearer than another image
 
 
@@ -34,7 +36,8 @@ def test_rollout_diversity_and_named_errors(weights, tmp_path):
     lp = LPIPS(*weights)
     same = torch.full((8, 32, 32, 3), 100, dtype=torch.uint8)
     varied = torch.randint(0, 256, (8, 32, 32, 3), dtype=torch.uint8, generator=torch.Generator().manual_seed(1))
-    assert abs(lpips_diversity(lp, same)) < 1e-6 < lpips_diversity(lp, varied)
+    # exact: equal frames, through the network in batches of the same shape
+    assert lpips_diversity(lp, same) == 0.0 < lpips_diversity(lp, varied)
     with pytest.raises(FileNotFoundError, match="nothing is downloaded"):
         LPIPS(tmp_path / "missing.pth", weights[1])
     torch.save({"lin0.model.1.weight": torch.rand(1, 3, 1, 1)}, tmp_path / "bad.pth")

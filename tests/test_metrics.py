@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 import torch
+from tolerance import elementwise_atol
 
 from crl_bench import metrics
 
@@ -31,8 +32,10 @@ def _batched_dtw(path, reference, pad: int = 0) -> float:
     ([(0.0, 0.0), (2.0, 0.0)], 1.0),  # skips the middle point: it is matched to a neighbour, 1 m off
 ])
 def test_dtw_on_hand_computed_paths(path, expected):
+    # float64 sums of at most 5 small distances (error ~1e-15), then the batched float32 rows: at most
+    # 10 operations on values up to 3 (tests/tolerance.py)
     assert metrics.dtw(path, REF) == pytest.approx(expected, abs=1e-12)
-    assert _batched_dtw(path, REF, pad=4) == pytest.approx(expected, abs=1e-5)
+    assert _batched_dtw(path, REF, pad=4) == pytest.approx(expected, abs=elementwise_atol(10, 3.0))
 
 
 def test_ndtw_and_sdtw_definitions():
@@ -42,8 +45,8 @@ def test_ndtw_and_sdtw_definitions():
     assert metrics.ndtw(0.0, len(REF), 3.0) == 1.0
     assert metrics.ndtw(3.0, len(REF), 0.5) == pytest.approx(math.exp(-2.0))
     assert metrics.sdtw(True, 0.7) == 0.7 and metrics.sdtw(False, 0.7) == 0.0
-    t = metrics.ndtw(torch.tensor([0.0, 1.0]), torch.tensor([3.0, 3.0]), 3.0)
-    assert torch.allclose(t, torch.tensor([1.0, math.exp(-1.0 / 9.0)]))
+    t = metrics.ndtw(torch.tensor([0.0, 1.0]), torch.tensor([3.0, 3.0]), 3.0)  # float32: a product, a division, exp
+    assert torch.allclose(t, torch.tensor([1.0, math.exp(-1.0 / 9.0)]), rtol=0, atol=elementwise_atol(3, 1.0))
     assert torch.equal(metrics.sdtw(torch.tensor([True, False]), t), torch.tensor([1.0, 0.0]))
 
 
@@ -58,8 +61,11 @@ def test_batched_rows_match_the_reference_dtw_on_random_paths():
     for _ in range(30):
         q = rng.normal(size=(int(rng.integers(1, 15)), 2)) * 3
         r = rng.normal(size=(int(rng.integers(1, 12)), 2)) * 3
+        # float32 rows against float64: a warping path crosses at most len(q) + len(r) cells, each
+        # adding a distance (4 operations) and a sum to a total of at most the DTW itself
+        ref = metrics.dtw(q, r)
         assert _batched_dtw(q.tolist(), r.tolist(), pad=int(rng.integers(0, 5))) == \
-            pytest.approx(metrics.dtw(q, r), rel=1e-5, abs=1e-5)
+            pytest.approx(ref, rel=0, abs=elementwise_atol(5 * (len(q) + len(r)), max(ref, 1.0)))
 
 
 def test_rows_of_several_envs_at_once():
@@ -68,5 +74,6 @@ def test_rows_of_several_envs_at_once():
     row = None
     for t in range(3):
         row = metrics.dtw_row(row, refs, torch.tensor([paths[0][t], paths[1][t]]))
-    assert float(row[0, 2]) == pytest.approx(1.0) and float(row[1, 1]) == pytest.approx(1.0)
-    assert float(row[1, 1]) == pytest.approx(metrics.dtw(paths[1], [(0.0, 0.0), (0.0, 1.0)]))
+    tol = elementwise_atol(10, 3.0)  # float32 rows: at most 10 operations on values up to 3
+    assert float(row[0, 2]) == pytest.approx(1.0, abs=tol) and float(row[1, 1]) == pytest.approx(1.0, abs=tol)
+    assert float(row[1, 1]) == pytest.approx(metrics.dtw(paths[1], [(0.0, 0.0), (0.0, 1.0)]), abs=tol)

@@ -67,6 +67,8 @@ def test_diagnostics_plot_and_summary_over_seeds(tmp_path):
     per_step = numbers["crl"]["tiles_per_250_steps"]
     assert per_step["mean"] == 52.5 and abs(per_step["se"] - 5.0) < 1e-12
     # forward moves that moved the agent: 0.2 x (1 - 0.5) x 50 = 5 per episode; tiles over them 1.9, 2.3
+    # float64 means and standard errors of a few hand-made numbers: approx's default (rel 1e-6)
+    # is ~1e9 x their rounding; these approx checks need nothing more.
     assert numbers["crl"]["forward_moves_per_episode"]["mean"] == pytest.approx(5.0)
     per_move = numbers["crl"]["tiles_per_forward_move"]
     assert per_move["mean"] == pytest.approx(2.1) and per_move["se"] == pytest.approx(0.2)

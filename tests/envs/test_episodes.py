@@ -42,17 +42,20 @@ def test_episodes_valid(task):
         d = grid.distance_field(cls.goal_cells(house, grid, e.goal))
         start = grid.to_cell(np.array(e.start_position))
         assert np.isfinite(d[start[0], start[1]])
-        assert abs(d[start[0], start[1]] - e.start_geodesic_distance) < 1e-3
+        assert abs(d[start[0], start[1]] - e.start_geodesic_distance) < 1e-3  # the file rounds to 1e-4
         assert lo <= e.start_geodesic_distance <= hi
         assert len(e.reference_path) >= 2
         path = np.array(e.reference_path)
-        assert np.allclose(path[0], e.start_position)
+        assert np.array_equal(path[0], e.start_position)  # exact: the same position, rounded the same way
         length = np.linalg.norm(np.diff(path, axis=0), axis=1).sum()
         if cls.REFERENCE_PATH == "grid":  # the shortest path's turning points, start to goal
+            # not rounding: a polyline through the path's turning points against the distance field's
+            # geodesic, which cuts corners differently on the 5 cm grid
             assert length == pytest.approx(e.start_geodesic_distance, rel=0.05, abs=0.1)
         else:  # the oracle's positions: forward steps, from the start to within its goal radius
             steps = np.linalg.norm(np.diff(path, axis=0), axis=1)
-            assert np.allclose(steps, 0.25, atol=2e-3)
+            # positions are rounded to 1e-3 m: a step's length moves by at most 2 x sqrt(2) x 5e-4
+            assert np.allclose(steps, 0.25, rtol=0, atol=2 * np.sqrt(2) * 5e-4 + 1e-9)
             nudges = np.array([(dx, dy) for dx in (-5e-4, 0, 5e-4) for dy in (-5e-4, 0, 5e-4)])
             assert grid.is_navigable(path[:, None, :] + nudges[None]).any(axis=1).all()  # up to the rounding
             end = grid.to_cell(path[-1])

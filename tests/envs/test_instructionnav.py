@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torch
 from conftest import shared_env
+from tolerance import elementwise_atol
 
 from crl_bench import metrics
 from crl_bench.envs.episodes import load_episodes
@@ -54,8 +55,14 @@ def test_oracle_succeeds_and_follows_the_reference_path_on_val_unseen():
         assert r.spl >= 0.8 and r.distance_to_goal < InstructionNavEnv.ORACLE_GOAL_RADIUS
         # the env's incremental nDTW is the definition's, recomputed from the logged positions
         ref = eps[k].reference_path
-        d = metrics.dtw(_dedup(r.positions), ref)
-        assert r.ndtw == pytest.approx(metrics.ndtw(d, len(ref), InstructionNavEnv.SUCCESS_DISTANCE), abs=1e-4)
+        path = _dedup(r.positions)
+        d = metrics.dtw(path, ref)
+        # float32 rows against float64: a warping path of at most len(path) + len(ref) cells, each a
+        # distance and a sum (5 operations), then exp(-DTW / (|R| d_th)) (tests/tolerance.py)
+        d_th = InstructionNavEnv.SUCCESS_DISTANCE
+        tol = elementwise_atol(5 * (len(path) + len(ref)), max(d, 1.0)) / (len(ref) * d_th)
+        assert r.ndtw == pytest.approx(metrics.ndtw(d, len(ref), InstructionNavEnv.SUCCESS_DISTANCE),
+                                       abs=tol + elementwise_atol(3, 1.0))
     s = summarize(records)
     assert set(s) == set(InstructionNavEnv.METRICS)
 

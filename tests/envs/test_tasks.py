@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import torch
 from conftest import shared_env
+from tolerance import elementwise_atol
 
 from crl_bench.embodiment import MOVE_FORWARD, STOP, TURN_LEFT
 from crl_bench.harness.evaluate import OracleAgent, RandomAgent, evaluate, summarize
@@ -114,7 +115,7 @@ def test_forward_never_crosses_a_wall(task):
         before = base.agent_pos[0].numpy().copy()
         _, _, term, trunc, _ = env.step(a)
         after = base.agent_pos[0].numpy().copy()
-        collisions += int(a == MOVE_FORWARD and np.allclose(before, after))
+        collisions += int(a == MOVE_FORWARD and np.array_equal(before, after))  # exact: a blocked move keeps it
         ts = np.linspace(0, 1, 50)[:, None]
         pts = before[None] + ts * (after - before)[None]
         cells = np.floor(pts[:, ::-1] / res).astype(int)
@@ -180,7 +181,9 @@ def test_explore_coverage_reward_counts_new_tiles():
         if a == 2:
             assert float(r[0]) == 0.0  # turning in place visits no new tile
         last = info
-    assert total == pytest.approx(0.1 * (float(last["tiles_visited"][0]) - 1), abs=1e-5)
+    # float32 rewards of 0.1 x new tiles, summed in float64: one rounding a step at the total's scale
+    tol = elementwise_atol(18, max(total, 1.0))
+    assert total == pytest.approx(0.1 * (float(last["tiles_visited"][0]) - 1), abs=tol)
     assert total > 0
 
 
@@ -284,12 +287,13 @@ def test_dense_reward_is_habitat_shaping(task):
     for a in [MOVE_FORWARD, TURN_LEFT, MOVE_FORWARD, MOVE_FORWARD]:
         _, r, _, _, info = env.step(a)
         d = float(info["distance_to_goal"][0])
-        assert float(r[0]) == pytest.approx(prev - d + base.SLACK_REWARD, abs=1e-5)
+        # float32: two additions on distances of up to the start's (tests/tolerance.py)
+        assert float(r[0]) == pytest.approx(prev - d + base.SLACK_REWARD, abs=elementwise_atol(2, max(prev, d, 1.0)))
         prev = d
     _, r, _, _, info = env.step(STOP)
     bonus = base.SUCCESS_REWARD * float(info["success"][0])
     assert float(r[0]) == pytest.approx(prev - float(info["distance_to_goal"][0]) + base.SLACK_REWARD + bonus,
-                                        abs=1e-5)
+                                        abs=elementwise_atol(3, max(prev, base.SUCCESS_REWARD)))
 
 
 def test_slack_reward_per_task_and_override():
@@ -299,7 +303,7 @@ def test_slack_reward_per_task_and_override():
     try:
         env.reset(options={"episode_index": 0})
         _, r, _, _, info = env.step(TURN_LEFT)  # turning does not change the distance
-        assert float(r[0]) == pytest.approx(-0.5, abs=1e-5)
+        assert float(r[0]) == -0.5  # exact: the distance is unchanged, so 0 + (-0.5)
     finally:
         env.close()
     with pytest.raises(ValueError, match="slack_reward must be a finite number"):

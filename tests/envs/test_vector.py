@@ -15,6 +15,7 @@ from gymnasium.vector import AutoresetMode, SyncVectorEnv
 from gymnasium.vector.utils import batch_space
 from mani_skill.utils.wrappers.gymnasium import CPUGymWrapper
 from mani_skill.vector.wrappers.gymnasium import ManiSkillVectorEnv
+from tolerance import elementwise_atol
 
 from crl_bench.embodiment import MOVE_FORWARD, STOP
 from crl_bench.envs.vector import BatchedEnv, make_vector_env
@@ -174,7 +175,9 @@ def test_processes_truncate_and_autoreset(explore2):
             assert "success" not in ep and ep["episode_len"].tolist() == [10, 10]
             assert (ep["tiles_visited"] >= 1).all()
             # explore's dense reward is coverage: 0.1 per tile after the start tile
-            assert torch.allclose(ep["return"].float(), 0.1 * (ep["tiles_visited"].float() - 1), atol=1e-4)
+            # float32 sum of 10 rewards of 0.1 x new tiles: one rounding a step at the return's scale
+            assert torch.allclose(ep["return"].float(), 0.1 * (ep["tiles_visited"].float() - 1), rtol=0,
+                                  atol=elementwise_atol(2 * 10, max(float(ep["return"].abs().max()), 1.0)))
             assert info["final_obs"]["rgb"].shape == (2, 64, 64, 3)
             assert not torch.equal(info["final_obs"]["rgb"], obs["rgb"])
         else:
@@ -194,7 +197,8 @@ def test_in_process_stop_terminates(pointnav1):
     ep = info["episode"]
     assert set(ep) == {"success", "spl", "softspl", "distance_to_goal", "tiles_visited", "episode_len", "return"}
     assert ep["success"][0] == 0 and ep["spl"][0] == 0 and ep["episode_len"][0] == 1 and ep["distance_to_goal"][0] > 0
-    assert torch.allclose(info["final_obs"]["pointgoal_with_gps_compass"], first["pointgoal_with_gps_compass"])
+    # exact: STOP left the agent where it started, so the same computation on the same state
+    assert torch.equal(info["final_obs"]["pointgoal_with_gps_compass"], first["pointgoal_with_gps_compass"])
     assert info["elapsed_steps"].tolist() == [0]
     assert not torch.equal(obs["pointgoal_with_gps_compass"], first["pointgoal_with_gps_compass"])
 

@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 from conftest import shared_env
+from tolerance import elementwise_atol
 
 from crl_bench.checkpoint import CheckpointError, save_encoder
 from crl_bench.harness.downstream import PolicyAgent, build_policy, eval_episode_indices
@@ -81,6 +82,13 @@ def test_sweep_resumes_without_redoing_cells(smoke_run):
     assert "over 2 seed(s)" in markdown_table(cells)
 
 
+def _assert_recomputes(rec: dict) -> None:
+    """SPL and SoftSPL from the logged positions (float64) equal the env's (float32, its path length
+    a norm and a sum per step): relative errors add over the steps, at SPL's scale of 1."""
+    tol = elementwise_atol(5 * len(rec["positions"]) + 4, 1.0)
+    assert abs(recompute_spl(rec) - rec["spl"]) < tol and abs(recompute_softspl(rec) - rec["softspl"]) < tol
+
+
 def test_oracle_through_the_evaluator_on_test_episodes_and_spl_from_jsonl(tmp_path):
     env = shared_env("CRL-PointNav-v0", split="test")
     records = evaluate(env, OracleAgent(env), range(10), progress=False)
@@ -89,21 +97,23 @@ def test_oracle_through_the_evaluator_on_test_episodes_and_spl_from_jsonl(tmp_pa
     write_records(records, tmp_path / "episodes.jsonl")
     for line in open(tmp_path / "episodes.jsonl"):
         rec = json.loads(line)
-        assert abs(recompute_spl(rec) - rec["spl"]) < 1e-6 and abs(recompute_softspl(rec) - rec["softspl"]) < 1e-6
+        _assert_recomputes(rec)
         steps = np.linalg.norm(np.diff(np.asarray(rec["positions"]), axis=0), axis=1).sum()
-        assert abs(steps - rec["path_length"]) < 1e-4  # the positions add up to the env's path length
+        # the positions add up to the env's path length (float32, a norm and a sum a step)
+        assert abs(steps - rec["path_length"]) < elementwise_atol(5 * len(rec["positions"]), max(steps, 1.0))
     rand = evaluate(env, RandomAgent(seed=1), range(10), progress=False)
     assert summarize(rand)["success"] <= 0.1
     write_records(rand, tmp_path / "random.jsonl")
     for line in open(tmp_path / "random.jsonl"):  # failures and partial progress recompute too
-        rec = json.loads(line)
-        assert abs(recompute_spl(rec) - rec["spl"]) < 1e-6 and abs(recompute_softspl(rec) - rec["softspl"]) < 1e-6
+        _assert_recomputes(json.loads(line))
 
 
 def test_aggregate_mean_and_standard_error():
     cells = [{"spl": 0.1, "softspl": 0.2, "success": 0.0, "distance_to_goal": 3.0},
              {"spl": 0.3, "softspl": 0.4, "success": 1.0, "distance_to_goal": 1.0}]
     agg = aggregate(cells)
+    # float64 means and standard errors of a few hand-made numbers: approx's default (rel 1e-6)
+    # is ~1e9 x their rounding; these approx checks need nothing more.
     assert agg["spl"]["mean"] == pytest.approx(0.2)
     assert agg["spl"]["se"] == pytest.approx(0.1)  # std(ddof=1) = 0.1414, / sqrt(2)
     assert agg["success"]["se"] == pytest.approx(0.5)

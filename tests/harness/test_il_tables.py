@@ -49,6 +49,8 @@ def test_groups_keep_splits_apart():
 def test_csv_and_json(tmp_path):
     rows = list(csv.DictReader(io.StringIO(il_csv(CELLS))))
     row = next(r for r in rows if (r["learner"], r["method"], r["split"]) == ("bc", "crl", "val_unseen"))
+    # float64 means and standard errors of a few hand-made numbers: approx's default (rel 1e-6)
+    # is ~1e9 x their rounding; these approx checks need nothing more.
     assert row["n_seeds"] == "2" and float(row["spl_mean"]) == pytest.approx(0.3)
     assert row["softspl_mean"] == ""  # InstructionNav cells have no SoftSPL
     paths = write_il_tables(CELLS, tmp_path)

@@ -48,6 +48,8 @@ def test_gap_to_scratch_with_intervals(tmp_path):
     assert ("scratch", "objectnav") not in gaps  # the reference row has no gap
     g = gaps[("crl", "objectnav")]["spl"]
     assert g["reference"] == "scratch" and g["houses"] == 5
+    # float64 means and standard errors of a few hand-made numbers: approx's default (rel 1e-6)
+    # is ~1e9 x their rounding; these approx checks need nothing more.
     assert g["gap"] == pytest.approx(0.3 + 0.05 * 2 / 5)
     assert 0 < g["lo"] < g["gap"] < g["hi"]
     a = gaps[("atc", "objectnav")]["spl"]

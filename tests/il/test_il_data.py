@@ -17,6 +17,7 @@ from crl_bench.il.seq2seq import Seq2SeqPolicy
 
 
 def test_dagger_beta_is_vlnce_schedule():
+    # float64 powers of 0.75: exact or within an ulp of the literal
     assert [dagger_beta(i) for i in range(4)] == pytest.approx([1.0, 0.75, 0.5625, 0.421875])
     assert dagger_beta(9) == pytest.approx(0.75**9)
     assert dagger_beta(3, base=0.0) == 0.0
@@ -27,6 +28,7 @@ def test_dagger_beta_is_vlnce_schedule():
 def test_inflection_weights_on_hand_made_actions():
     labels = torch.tensor([1, 1, 2, 2, 2, 1, 0])
     expected = [3.2, 1.0, 3.2, 1.0, 1.0, 3.2, 3.2]  # the first step counts as an inflection (VLN-CE)
+    # float32 3.2 against float64 3.2: one rounding (3e-8 relative), inside approx's default rel=1e-6
     assert inflection_weights(labels, 3.2).tolist() == pytest.approx(expected)
     assert inflection_weights(labels, 1.0).tolist() == [1.0] * 7
 
@@ -73,7 +75,8 @@ def test_pad_batch_and_state_round_trip():
     eps = [collect_episode(env, k, PixelMeanEncoder(), _policy(), 1.0, np.random.default_rng(0)) for k in (0, 1)]
     b = pad_batch(eps, 3.2)
     assert b["features"].shape == (4, 2, 2) and b["lengths"].tolist() == [2, 4]
-    assert b["weights"][:, 0].tolist() == pytest.approx([3.2, 3.2, 0, 0])  # labels [1, 0], then padding
+    # float32 3.2 against float64 3.2 (one rounding); labels [1, 0], then padding
+    assert b["weights"][:, 0].tolist() == pytest.approx([3.2, 3.2, 0, 0])
     back = episodes_from_state(episodes_to_state(eps))
     for a, c in zip(eps, back):
         assert torch.equal(a.features, c.features) and torch.equal(a.labels, c.labels)

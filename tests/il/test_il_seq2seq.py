@@ -2,6 +2,7 @@
 
 import pytest
 import torch
+from tolerance import accumulation_atol, assert_differs, assert_same_sum, elementwise_atol, layer_fan_ins
 
 from crl_bench.il.seq2seq import Seq2SeqPolicy
 
@@ -24,8 +25,8 @@ def test_step_equals_sequence(goal, rnn_type):
     state = p.initial_state(b)
     for k in range(t):
         logits, state = p.step(feats[k], g, prev[k], state)
-        valid = lengths > k
-        assert torch.allclose(logits[valid], seq[k][valid], atol=1e-5)
+        valid = lengths > k  # one step at a time against the packed sequence (tests/tolerance.py)
+        assert_same_sum(logits[valid], seq[k][valid], layer_fan_ins(p, steps=t))
 
 
 def test_instruction_padding_is_ignored():
@@ -34,10 +35,11 @@ def test_instruction_padding_is_ignored():
     ids = torch.tensor([[3, 4, 5, 0, 0]])
     other = torch.tensor([[3, 4, 5, 9, 9]])  # same first 3 tokens, junk past the length
     n = torch.tensor([[3]])
-    assert torch.allclose(p.embed_goal({"instruction": ids, "instruction_length": n}),
-                          p.embed_goal({"instruction": other, "instruction_length": n}))
-    assert not torch.allclose(p.embed_goal({"instruction": ids, "instruction_length": n}),
-                              p.embed_goal({"instruction": other, "instruction_length": torch.tensor([[5]])}))
+    fans = layer_fan_ins(p, steps=5)
+    assert_same_sum(p.embed_goal({"instruction": ids, "instruction_length": n}),
+                    p.embed_goal({"instruction": other, "instruction_length": n}), fans)
+    assert_differs(p.embed_goal({"instruction": ids, "instruction_length": n}),
+                   p.embed_goal({"instruction": other, "instruction_length": torch.tensor([[5]])}), fans)
 
 
 def test_bad_arguments_are_named():
@@ -74,12 +76,13 @@ def test_pixel_encoder_is_trained_end_to_end_and_skips_padding():
     assert seen == [b, int(lengths.sum())]  # the goal images, then only the real steps' frames
     junk = feats.clone()
     junk[2:, 1] = 7  # episode 1 has 2 steps: frames past them must not matter
-    assert torch.allclose(p(junk, goal_in, prev, lengths)[:, 1][:2], seq[:, 1][:2])
+    fans = layer_fan_ins(p, steps=t)
+    assert_same_sum(p(junk, goal_in, prev, lengths)[:, 1][:2], seq[:, 1][:2], fans)
     g = p.embed_goal(goal_in)
     state = p.initial_state(b)
     for k in range(t):
         logits, state = p.step(feats[k], g, prev[k], state)
-        assert torch.allclose(logits[lengths > k], seq[k][lengths > k], atol=1e-5)
+        assert_same_sum(logits[lengths > k], seq[k][lengths > k], fans)
     seq.sum().backward()
     assert enc.fc.weight.grad is not None and enc.fc.weight.grad.abs().sum() > 0
     assert any(n.startswith("pixel_encoder.") for n in p.state_dict())
@@ -91,8 +94,13 @@ def test_feature_stats_standardise_frozen_features():
     assert torch.equal(policy.visual(feats), feats)  # the identity until the statistics are set
     policy.set_feature_stats(feats)
     out = policy.visual(feats)
-    assert torch.allclose(out[:, :2].mean(0), torch.zeros(2), atol=1e-5)
-    assert torch.allclose(out[:, :2].std(0, correction=0), torch.ones(2), atol=1e-4)
+    # (f - mean) / std in float32: each value is off by the rounding of f - mean (at the scale of
+    # max |f|) over the smallest std (0.01 here); the mean and std of 50 of them add 50 terms
+    # (tests/tolerance.py)
+    each = elementwise_atol(3, float(feats[:, :2].abs().max())) / float(feats[:, :2].std(0, correction=0).min())
+    assert torch.allclose(out[:, :2].mean(0), torch.zeros(2), rtol=0, atol=each + accumulation_atol([50], 3.0))
+    assert torch.allclose(out[:, :2].std(0, correction=0), torch.ones(2), rtol=0,
+                          atol=2 * each + accumulation_atol([50, 50], 9.0))
     assert torch.isfinite(out).all() and torch.equal(out[:, 2], torch.zeros(50))  # a dead unit stays 0
     state = policy.state_dict()
     assert torch.equal(state["feature_std"][:2], feats[:, :2].std(0, correction=0))

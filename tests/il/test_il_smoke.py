@@ -36,4 +36,5 @@ def test_bc_on_instructionnav_end_to_end(tmp_path):
         assert m in summary
     assert 0.0 <= summary["ndtw"] <= 1.0 and summary["distance_to_goal"] > 0
     assert records[0].steps <= 10
+    # one episode: SDTW is success x nDTW by definition (a float32 product, within approx's default)
     assert summary["sdtw"] == pytest.approx(summary["success"] * summary["ndtw"])

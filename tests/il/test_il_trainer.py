@@ -3,6 +3,7 @@
 import pytest
 import torch
 from il_fake_corridor import FakeCorridor, PixelMeanEncoder
+from tolerance import accumulation_atol, assert_same_sum, layer_fan_ins, scale_of
 
 from crl_bench.checkpoint import load_state
 from crl_bench.il.config import ILConfig
@@ -133,9 +134,17 @@ def test_feature_standardisation_compares_encoders_by_content_not_scale(tmp_path
         fitted = torch.cat([e.features for e in tr.episodes])
         std = tr.policy.feature_std
         assert torch.equal(std, torch.ones(2)) != normalize
-        if normalize:
-            assert torch.allclose(std[0], fitted[:, 0].std(correction=0))
-    assert torch.allclose(weights[0], weights[1], atol=1e-5) == normalize
+        if normalize:  # the same statistic of the same features, maybe summed in another order
+            assert_same_sum(std[0], fitted[:, 0].std(correction=0), [len(fitted), len(fitted)])
+    # Standardised, the two encoders' features differ by rounding only. Each update's gradient then
+    # differs by at most float32 summation order over the policy's layers (12 steps of the
+    # recurrence) and the batch's steps, and Adam's step keeps relative errors, so the weights part
+    # by at most that bound per update, adding over the updates (tests/tolerance.py). Without
+    # standardisation they part by 2.6e-2 here (and by 6e-8 with it).
+    updates = cfg.epochs * -(-4 // cfg.batch_size)
+    fans = layer_fan_ins(tr.policy, steps=cfg.max_episode_steps) + [cfg.batch_size * cfg.max_episode_steps]
+    atol = updates * accumulation_atol(fans, scale_of(*weights))
+    assert torch.allclose(weights[0], weights[1], rtol=0, atol=atol) == normalize, (atol, weights[0] - weights[1])
 
 
 def test_first_iteration_all_takes_the_whole_set_where_the_oracle_acts_alone():

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import torch
 from il_fake_corridor import FakeCorridor, PixelMeanEncoder
+from tolerance import assert_same_sum, layer_fan_ins
 
 from crl_bench.harness.evaluate import make_eval_env
 from crl_bench.il import walks as W
@@ -21,14 +22,20 @@ from crl_bench.profiles import get_il_profile
 from crl_bench.registry import task_class
 
 
-def _assert_same(live, cached):
+def _assert_same(live, cached, encoder):
+    """The same frames encoded one step at a time (live) and in batches (cached): the encoder's
+    features agree up to float32 summation order (tests/tolerance.py); labels and token ids exactly."""
+    fans = layer_fan_ins(encoder)
     assert len(live) == len(cached)
     for a, b in zip(live, cached):
         assert torch.equal(a.labels, b.labels) and torch.equal(a.prev_actions, b.prev_actions)
-        torch.testing.assert_close(b.features, a.features, rtol=1e-5, atol=1e-6)
+        assert_same_sum(b.features, a.features, fans)
         assert sorted(a.goal) == sorted(b.goal)
         for k in a.goal:
-            torch.testing.assert_close(b.goal[k], a.goal[k], rtol=1e-5, atol=1e-6)
+            if a.goal[k].is_floating_point():
+                assert_same_sum(b.goal[k], a.goal[k], fans)
+            else:
+                assert torch.equal(b.goal[k], a.goal[k])
 
 
 @pytest.mark.parametrize("task", ["instructionnav", "imagenav"])
@@ -55,7 +62,7 @@ def test_cached_walks_encode_to_the_live_features(task, tmp_path):
         cached_eps = collect(policy, 1.0, np.random.default_rng([cfg.seed, 0]))
     finally:
         cache.close()
-    _assert_same(live_eps, cached_eps)
+    _assert_same(live_eps, cached_eps, encoder)
     assert len(list(cache.dir.glob("ep*.safetensors"))) == 2 and (cache.dir / "key.json").is_file()
     walk = cache.read(int(next(cache.dir.glob("ep*.safetensors")).stem[2:]))
     assert walk.frames.dtype == np.uint8 and walk.frames.shape[1:] == (cfg.image_size, cfg.image_size, 3)
@@ -159,5 +166,5 @@ def test_encode_walks_batches_across_walks():
     one_batch = encode_walks(walks, PixelMeanEncoder(), none_action=6)
     small_batches = encode_walks(walks, PixelMeanEncoder(), none_action=6, batch_frames=2)
     for a, b in zip(one_batch, small_batches):
-        torch.testing.assert_close(a.features, b.features)
+        assert_same_sum(a.features, b.features, [4 * 4 * 3])  # the pixel mean, in batches of another size
     assert [len(e) for e in one_batch] == [3, 1, 5] and one_batch[1].prev_actions.tolist() == [6]

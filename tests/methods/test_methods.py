@@ -8,6 +8,7 @@ import csv
 import pytest
 import torch
 import torchvision
+from tolerance import elementwise_atol
 
 from crl_bench.checkpoint import CheckpointError, load_encoder
 from crl_bench.methods import METHODS, method_class
@@ -65,16 +66,18 @@ def test_imagenet_missing_file_is_a_clear_error(tmp_path):
 def test_crl_reward_on_chosen_vectors():
     z1 = torch.tensor([[1.0, 0.0], [1.0, 0.0], [0.6, 0.8]])
     z2 = torch.tensor([[0.0, 1.0], [1.0, 0.0], [1.0, 0.0]])
-    torch.testing.assert_close(crl_reward(z1, z2), torch.tensor([1.0, 0.0, 0.4]))
+    # float32: normalisation, a 2-term dot product and a subtraction on unit vectors (tests/tolerance.py)
+    torch.testing.assert_close(crl_reward(z1, z2), torch.tensor([1.0, 0.0, 0.4]), rtol=0, atol=elementwise_atol(8, 1.0))
 
 
 def test_count_bonus_is_beta_over_sqrt_n():
-    torch.testing.assert_close(count_bonus(torch.tensor([1, 4, 9, 16]), beta=0.5),
-                               torch.tensor([0.5, 0.25, 0.5 / 3, 0.125]))
+    torch.testing.assert_close(count_bonus(torch.tensor([1, 4, 9, 16]), beta=0.5),  # a sqrt and a division
+                               torch.tensor([0.5, 0.25, 0.5 / 3, 0.125]), rtol=0, atol=elementwise_atol(2, 0.5))
     m = Counts(get_profile("smoke", method="counts"), torch.device("cpu"))
     frame = torch.randint(0, 255, (1, 64, 64, 3), dtype=torch.uint8)
     bonuses = [float(m.intrinsic_reward(frame, torch.zeros(1, dtype=torch.bool))) for _ in range(4)]
     beta = m.cfg.counts_beta
+    # float32 results of a sqrt and a division: within approx's default rel=1e-6 (17 u)
     assert bonuses == pytest.approx([beta, beta / 2**0.5, beta / 3**0.5, beta / 2])
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 import torch.nn as nn
+from tolerance import assert_same_sum, layer_fan_ins, rounding_gap
 
 from crl_bench.models.encoders import ENCODERS, ProjectionHead, group_norm, make_encoder
 
@@ -43,9 +44,10 @@ def test_no_batchnorm_and_normalisation_buffers(name):
     sd = enc.state_dict()
     assert sd["mean"].shape == (1, 3, 1, 1) and sd["std"].shape == (1, 3, 1, 1)
     if name.startswith("resnet"):
-        torch.testing.assert_close(sd["mean"].flatten(), torch.tensor([0.485, 0.456, 0.406]))
+        # exact: the buffers are float32 of the same constants
+        assert torch.equal(sd["mean"].flatten(), torch.tensor([0.485, 0.456, 0.406]))
     if name == "small_cnn":
-        torch.testing.assert_close(sd["std"].flatten(), torch.full((3,), 0.5))
+        assert torch.equal(sd["std"].flatten(), torch.full((3,), 0.5))
 
 
 @pytest.mark.parametrize("name", sorted(ENCODERS))
@@ -75,12 +77,32 @@ def test_small_cnn_requires_its_in_size_and_resnets_accept_other_sizes():
         make_encoder("small_cnn", 16)
 
 
+def _batch_gap(enc: nn.Module, x: torch.Tensor) -> tuple[float, float]:
+    """The largest difference between an image's features in a batch of 3 and alone, and the
+    tolerance float32 summation order allows for this encoder (tests/tolerance.py)."""
+    with torch.no_grad():
+        in_batch, alone = enc(x)[1:2], enc(x[1:2])
+    return rounding_gap(in_batch, alone, layer_fan_ins(enc))
+
+
 @pytest.mark.parametrize("name", [n for n in sorted(ENCODERS) if n != "resnet50_gn"])
 def test_features_do_not_depend_on_the_batch(name):
+    # CPU convolutions pick their blocking by batch size and vector width, so an image's features
+    # alone and in a batch differ by float32 rounding (up to 9e-5 for ResNet50 on AVX-512): the
+    # tolerance is derived from the layers' fan-ins and the feature scale, not picked.
     enc = _encoder(name)
-    x = torch.rand(3, 3, IN_SIZE, IN_SIZE)
-    with torch.no_grad():
-        torch.testing.assert_close(enc(x)[1:2], enc(x[1:2]), atol=1e-5, rtol=1e-4)
+    for seed in range(3):
+        gap, atol = _batch_gap(enc, torch.rand(3, 3, IN_SIZE, IN_SIZE, generator=torch.Generator().manual_seed(seed)))
+        assert gap <= atol, f"{name}: features depend on the batch ({gap:.3g} > rounding bound {atol:.3g})"
+
+
+def test_batch_check_catches_batchnorm_in_training_mode():
+    # The check above must fail on a real batch dependence: ResNet50's BatchNorm in training mode
+    # normalises with the batch's own statistics.
+    torch.manual_seed(0)
+    enc = make_encoder("resnet50", IN_SIZE).train()
+    gap, atol = _batch_gap(enc, torch.rand(3, 3, IN_SIZE, IN_SIZE, generator=torch.Generator().manual_seed(0)))
+    assert gap > 5 * atol, (gap, atol)
 
 
 def test_unknown_encoder_lists_valid_names():
@@ -99,7 +121,7 @@ def test_projection_head_unit_norm():
     head = ProjectionHead(512)
     z = head(torch.randn(5, 512))
     assert z.shape == (5, 128)
-    torch.testing.assert_close(z.norm(dim=1), torch.ones(5))
+    assert_same_sum(z.norm(dim=1), torch.ones(5), [128, 128])  # F.normalize sums 128 squares; norm() sums them again
     assert ProjectionHead(32, hidden=16, out=8)(torch.randn(2, 32)).shape == (2, 8)
 
 
@@ -115,4 +137,4 @@ def test_spatial_map_is_what_the_pooled_feature_is_computed_from(name):
             pooled = torch.relu(enc.fc(torch.nn.functional.adaptive_avg_pool2d(m, 4).flatten(1)))
         else:
             pooled = m.mean(dim=(2, 3))
-        torch.testing.assert_close(pooled, enc(x))
+        assert_same_sum(pooled, enc(x), layer_fan_ins(enc))

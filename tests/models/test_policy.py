@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 import torch
+from tolerance import assert_differs, assert_same_sum, layer_fan_ins
 
 from crl_bench.models.encoders import make_encoder
 from crl_bench.models.policy import FEATURES_KEY, GOAL_KEYS, ActorCritic, run_rnn_over_episodes
@@ -66,7 +67,7 @@ def test_goal_changes_output(goal):
     state, prev, starts = pol.initial_state(2), torch.zeros(2, dtype=torch.long), torch.ones(2, dtype=torch.bool)
     v1 = pol.get_value(obs, state, prev, starts)
     v2 = pol.get_value(other, state, prev, starts)
-    assert not torch.allclose(v1, v2)
+    assert_differs(v1, v2, layer_fan_ins(pol), goal)
 
 
 def test_episode_starts_resets_state_and_previous_action():
@@ -89,19 +90,22 @@ def test_episode_starts_resets_state_and_previous_action():
     assert state[0].abs().sum() > 0
     stale_prev = torch.full((n,), 3)
     # With a reset, the stale state and previous action are ignored.
+    # Same shapes and (masked) inputs on both sides, so equal bits on the CPUs we know; the
+    # comparisons allow float32 summation order all the same (tests/tolerance.py).
+    fans = layer_fan_ins(pol)
     logits_r, v_r = step(state, stale_prev, yes)
-    torch.testing.assert_close(v_r, v_ref, rtol=0, atol=1e-6)
-    torch.testing.assert_close(logits_r, logits_ref, rtol=0, atol=1e-6)
+    assert_same_sum(v_r, v_ref, fans)
+    assert_same_sum(logits_r, logits_ref, fans)
     # Without a reset, the output differs.
     logits_nr, v_nr = step(state, stale_prev, no)
-    assert not torch.allclose(v_nr, v_ref, atol=1e-5)
+    assert_differs(v_nr, v_ref, fans)
     # The reset is per env: only env 0 resets.
     _, v_mix = step(state, stale_prev, torch.tensor([True, False]))
-    torch.testing.assert_close(v_mix[0], v_ref[0], rtol=0, atol=1e-6)
-    torch.testing.assert_close(v_mix[1], v_nr[1], rtol=0, atol=1e-6)
+    assert_same_sum(v_mix[0], v_ref[0], fans)
+    assert_same_sum(v_mix[1], v_nr[1], fans)
     # The previous action matters when there is no reset.
     _, v_other_prev = step(state, torch.full((n,), 1), no)
-    assert not torch.allclose(v_other_prev, v_nr, atol=1e-6)
+    assert_differs(v_other_prev, v_nr, fans)
 
 
 @pytest.mark.parametrize("goal", [None, "imagegoal", "objectgoal"])
@@ -127,8 +131,11 @@ def test_evaluate_actions_matches_stepwise_act(goal):
             lps.append(dist.log_prob(actions[i]))
             vals.append(v)
         lp, ent, v = pol.evaluate_actions(seq, state0, prev, starts, actions)
-    torch.testing.assert_close(lp, torch.stack(lps), rtol=0, atol=1e-5)
-    torch.testing.assert_close(v, torch.stack(vals), rtol=0, atol=1e-5)
+    # One LSTM call over the whole sequence against one per step: other summation chunks, errors
+    # carried through t steps of the recurrence.
+    fans = layer_fan_ins(pol, steps=t)
+    assert_same_sum(lp, torch.stack(lps), fans)
+    assert_same_sum(v, torch.stack(vals), fans)
 
 
 def _stepwise_rnn(rnn, x, state0, starts):
@@ -168,10 +175,12 @@ def test_packed_rnn_matches_stepwise_outputs_and_gradients(pattern):
         (out * w).sum().backward()
         grads.append((out.detach(), x.grad.clone(), [p.grad.clone() for p in rnn.parameters()]))
     (out_a, gx_a, gp_a), (out_b, gx_b, gp_b) = grads
-    torch.testing.assert_close(out_a, out_b, rtol=0, atol=1e-5)
-    torch.testing.assert_close(gx_a, gx_b, rtol=0, atol=1e-5)
+    # t steps of the recurrence forward and back; a weight's gradient also sums over the t x n outputs.
+    fans = layer_fan_ins(rnn, steps=t) + [t * n]
+    assert_same_sum(out_a, out_b, fans)
+    assert_same_sum(gx_a, gx_b, fans)
     for a, b in zip(gp_a, gp_b):
-        torch.testing.assert_close(a, b, rtol=0, atol=1e-5)
+        assert_same_sum(a, b, fans)
 
 
 def test_act_log_probs_match_evaluate():
@@ -181,8 +190,9 @@ def test_act_log_probs_match_evaluate():
     prev, starts = torch.zeros(n, dtype=torch.long), torch.ones(n, dtype=torch.bool)
     a, lp, v, _ = pol.act(obs, state, prev, starts)
     lp2, _, v2 = pol.evaluate_actions({k: x[None] for k, x in obs.items()}, state, prev[None], starts[None], a[None])
-    torch.testing.assert_close(lp2[0], lp, rtol=0, atol=1e-5)
-    torch.testing.assert_close(v2[0], v, rtol=0, atol=1e-5)
+    fans = layer_fan_ins(pol)  # one step through the sequence path against the step path
+    assert_same_sum(lp2[0], lp, fans)
+    assert_same_sum(v2[0], v, fans)
 
 
 def _loss(pol, goal):
@@ -229,7 +239,7 @@ def test_precomputed_features_fast_path():
     assert feats[FEATURES_KEY].shape == (n, pol.encoder.feature_dim)
     v_img = pol.get_value(obs, state, prev, starts)
     v_feat = pol.get_value(feats, state, prev, starts)  # no rgb / imagegoal at all
-    torch.testing.assert_close(v_feat, v_img)
+    assert_same_sum(v_feat, v_img, layer_fan_ins(pol))  # the same encoder pass on the same batch, then the same layers
 
 
 @pytest.mark.parametrize("goal", GOAL_KEYS)
@@ -261,7 +271,7 @@ def test_deterministic_takes_argmax():
     for _ in range(3):
         a, lp, _, _ = pol.act(obs, state, prev, starts, deterministic=True)
         assert torch.equal(a, dist.logits.argmax(-1))
-        torch.testing.assert_close(lp, dist.log_prob(a).detach())
+        assert_same_sum(lp, dist.log_prob(a).detach(), layer_fan_ins(pol))
 
 
 def test_objectgoal_out_of_range_raises():
@@ -298,6 +308,7 @@ def test_spatial_visual_input_reads_the_frozen_map_through_a_trained_layer(goal)
     assert pol.visual_fc[0].weight.grad.abs().sum() > 0
     pooled = _policy(goal, freeze=True)
     state, prev, starts = pol.initial_state(3), torch.zeros(3, dtype=torch.long), torch.ones(3, dtype=torch.bool)
-    assert not torch.allclose(pol.get_value(obs, state, prev, starts), pooled.get_value(obs, state, prev, starts))
+    assert_differs(pol.get_value(obs, state, prev, starts), pooled.get_value(obs, state, prev, starts),
+                   layer_fan_ins(pol))
     with pytest.raises(ValueError, match="visual_input"):
         ActorCritic(enc, goal, hidden_size=HIDDEN, visual_input="map")

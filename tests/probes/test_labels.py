@@ -55,6 +55,7 @@ def test_far_and_tiny_objects_are_not_present():
 def test_free_distance_to_a_wall_and_to_the_edge():
     house = open_floor(wall_x=3.0)
     d = L.free_distance(house, np.array([[1.0, 1.0], [1.0, 1.0], [1.0, 1.0]]), np.array([0.0, math.pi, math.pi / 2]))
+    # not rounding: the ray is sampled every 2.5 cm, so a distance is known to one step
     assert d[0] == pytest.approx(2.0, abs=0.03)  # the wall starts at x = 3.0
     assert d[1] == pytest.approx(1.0, abs=0.03)  # the grid's edge counts as blocked
     assert d[2] == pytest.approx(3.0, abs=0.03)

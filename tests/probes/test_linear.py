@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from tolerance import accumulation_atol, layer_fan_ins
 
 from crl_bench.models.encoders import make_encoder
 from crl_bench.probes import metrics as M
@@ -51,7 +52,7 @@ def test_metrics_by_hand():
     y = np.array([0, 1, 1, 1])
     assert M.top_k_accuracy(scores, y, 1) == 0.5
     assert M.top_k_accuracy(scores, y, 2) == 1.0
-    assert M.balanced_accuracy(scores.argmax(1), y) == pytest.approx((1 + 1 / 3) / 2)
+    assert M.balanced_accuracy(scores.argmax(1), y) == pytest.approx((1 + 1 / 3) / 2)  # float64: approx's default
     assert M.balanced_accuracy(scores.argmax(1), y, idx=np.array([0, 0, 1])) == 1.0
     ap = M.average_precision(np.array([[0.9], [0.8], [0.7], [0.1]]), np.array([[True], [False], [True], [False]]))
     assert ap[0] == pytest.approx((1 + 2 / 3) / 2)
@@ -72,4 +73,6 @@ def test_place_hits_and_features_of_a_real_encoder():
     frames = np.random.default_rng(0).integers(0, 256, size=(5, 64, 64, 3), dtype=np.uint8)
     a = extract_features(enc, frames, batch_size=2)
     assert a.shape == (5, enc.feature_dim) and a.dtype == np.float32
-    assert np.allclose(a, extract_features(enc, frames), atol=1e-5)
+    # batches of 2 against one batch of 5: float32 summation order (tests/tolerance.py)
+    b = extract_features(enc, frames)
+    assert np.allclose(a, b, rtol=0, atol=accumulation_atol(layer_fan_ins(enc), max(np.abs(a).max(), np.abs(b).max())))

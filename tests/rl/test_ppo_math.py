@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 import torch
+from tolerance import accumulation_atol, elementwise_atol
 
 from crl_bench.rl.ppo_math import (
     DiscountedReturnNormalizer,
@@ -16,6 +17,11 @@ from crl_bench.rl.ppo_math import (
     info_nce,
     ppo_losses,
 )
+
+HAND = elementwise_atol(10, 10.0)
+"""Tolerance of a float32 result checked against a number worked out by hand: every such check
+below takes at most 10 elementwise operations (means over at most 3 values included) on values up to
+10 (tests/tolerance.py). Comparisons in float64 or of copies say so where they are made."""
 
 # ----------------------------------------------------------------------------- GAE
 
@@ -46,8 +52,8 @@ def _gae_case():
 def test_gae_hand_computed_truncation_and_termination():
     rewards, values, dones, truncated, bootstrap, next_value, expected = _gae_case()
     adv, ret = compute_gae(rewards, values, dones, truncated, bootstrap, next_value, 0.9, 0.8)
-    torch.testing.assert_close(adv, expected)
-    torch.testing.assert_close(ret, expected + values)
+    torch.testing.assert_close(adv, expected, rtol=0, atol=HAND)
+    torch.testing.assert_close(ret, expected + values, rtol=0, atol=HAND)
 
 
 def test_gae_truncated_implies_done():
@@ -55,7 +61,7 @@ def test_gae_truncated_implies_done():
     dones = dones.clone()
     dones[1, 0] = False  # only the truncated flag says the episode ended
     adv, _ = compute_gae(rewards, values, dones, truncated, bootstrap, next_value, 0.9, 0.8)
-    torch.testing.assert_close(adv, expected)
+    torch.testing.assert_close(adv, expected, rtol=0, atol=HAND)
 
 
 def test_gae_without_truncation_matches_lambda_one_returns():
@@ -65,7 +71,7 @@ def test_gae_without_truncation_matches_lambda_one_returns():
     dones = torch.zeros(3, 1)
     _, ret = compute_gae(rewards, values, dones, None, None, torch.tensor([10.0]), 0.5, 1.0)
     # R2 = 3 + 0.5*10 = 8; R1 = 2 + 0.5*8 = 6; R0 = 1 + 0.5*6 = 4
-    torch.testing.assert_close(ret, torch.tensor([[4.0], [6.0], [8.0]]))
+    torch.testing.assert_close(ret, torch.tensor([[4.0], [6.0], [8.0]]), rtol=0, atol=HAND)
 
 
 def test_gae_shape_errors():
@@ -99,20 +105,20 @@ def test_ppo_losses_clipping_hand_computed():
         new_lp, old_lp, adv, new_v, old_v, ret, ent, 0.2, value_clip=True, normalize_advantages=False
     )
     # -A*r = [-1.5, -0.5, 2.2]; -A*clip(r) = [-1.2, -0.8, 2.2]; max = [-1.2, -0.5, 2.2]
-    assert out["policy_loss"].item() == pytest.approx(0.5 / 3, abs=1e-6)
+    assert out["policy_loss"].item() == pytest.approx(0.5 / 3, abs=HAND)
     # unclipped (V-R)^2 = [1, 1, 0]; clipped V = [0.2, 3.0, 0.5] -> [3.24, 1, 0]; 0.5 * mean(max)
-    assert out["value_loss"].item() == pytest.approx(0.5 * 4.24 / 3, abs=1e-6)
-    assert out["entropy"].item() == pytest.approx(0.2, abs=1e-6)
-    assert out["clipfrac"].item() == pytest.approx(2 / 3, abs=1e-6)
+    assert out["value_loss"].item() == pytest.approx(0.5 * 4.24 / 3, abs=HAND)
+    assert out["entropy"].item() == pytest.approx(0.2, abs=HAND)
+    assert out["clipfrac"].item() == pytest.approx(2 / 3, abs=HAND)
     kl = sum((r - 1) - math.log(r) for r in (1.5, 0.5, 1.1)) / 3
-    assert out["approx_kl"].item() == pytest.approx(kl, abs=1e-6)
+    assert out["approx_kl"].item() == pytest.approx(kl, abs=HAND)
     assert not out["approx_kl"].requires_grad and not out["clipfrac"].requires_grad
 
     (out["policy_loss"] + out["value_loss"]).backward()
     # sample 0 is clipped (ratio 1.5 > 1.2 with A > 0): no gradient; the others: -A * r / 3
-    torch.testing.assert_close(new_lp.grad, torch.tensor([0.0, -0.5 / 3, 2.2 / 3]))
+    torch.testing.assert_close(new_lp.grad, torch.tensor([0.0, -0.5 / 3, 2.2 / 3]), rtol=0, atol=HAND)
     # value grads: sample 0 clipped branch wins (no grad), sample 1 unclipped: 0.5*2*(3-2)/3
-    torch.testing.assert_close(new_v.grad, torch.tensor([0.0, 1.0 / 3, 0.0]))
+    torch.testing.assert_close(new_v.grad, torch.tensor([0.0, 1.0 / 3, 0.0]), rtol=0, atol=HAND)
 
 
 def test_ppo_losses_unclipped_value_and_normalized_advantages():
@@ -120,10 +126,10 @@ def test_ppo_losses_unclipped_value_and_normalized_advantages():
     out = ppo_losses(
         new_lp, old_lp, adv, new_v, old_v, ret, ent, 0.2, value_clip=False, normalize_advantages=True
     )
-    assert out["value_loss"].item() == pytest.approx(0.5 * 2 / 3, abs=1e-6)
+    assert out["value_loss"].item() == pytest.approx(0.5 * 2 / 3, abs=HAND)
     a = (adv - adv.mean()) / (adv.std() + 1e-8)
     expected = torch.max(-a * ratio, -a * ratio.clamp(0.8, 1.2)).mean()
-    assert out["policy_loss"].item() == pytest.approx(expected.item(), abs=1e-6)
+    assert out["policy_loss"].item() == pytest.approx(expected.item(), abs=HAND)
 
 
 # ----------------------------------------------------------------------------- normalisers
@@ -135,15 +141,19 @@ def test_running_mean_std_parallel_update_matches_numpy():
     rms = RunningMeanStd((4,), epsilon=0.0)
     for chunk in np.split(data, [10, 37, 80]):
         rms.update(chunk)
+    # float64 on both sides (Chan et al.'s parallel update against numpy's two-pass): 100 samples,
+    # a relative error of ~100 x 1.1e-16, far inside 1e-10.
     np.testing.assert_allclose(rms.mean.numpy(), data.mean(0), rtol=1e-10)
     np.testing.assert_allclose(rms.var.numpy(), data.var(0), rtol=1e-10)
     assert rms.count == 100
     x = torch.tensor(data[:2], dtype=torch.float32)
     out = rms.normalize(x)
     assert out.dtype == torch.float32
-    np.testing.assert_allclose(
-        out.numpy(), (data[:2] - data.mean(0)) / np.sqrt(data.var(0) + 1e-8), rtol=1e-5
-    )
+    expected = (data[:2] - data.mean(0)) / np.sqrt(data.var(0) + 1e-8)
+    # float32 input and output: a subtraction and a division on inputs of magnitude |x| / std
+    # (an absolute tolerance: a relative one fails where x is near the mean)
+    np.testing.assert_allclose(out.numpy(), expected, rtol=0,
+                               atol=elementwise_atol(3, np.abs(data[:2]).max() / np.sqrt(data.var(0)).min()))
     assert isinstance(rms.normalize(data[:2], clip=5.0), np.ndarray)
     with pytest.raises(ValueError):
         rms.update(np.zeros((3, 5)))
@@ -154,7 +164,7 @@ def test_running_mean_std_state_roundtrip():
     rms.update(torch.randn(10, 2))
     other = RunningMeanStd((2,))
     other.load_state_dict(rms.state_dict())
-    torch.testing.assert_close(other.var, rms.var)
+    assert torch.equal(other.var, rms.var)  # exact: a copy
     assert other.count == rms.count
 
 
@@ -169,8 +179,9 @@ def test_discounted_return_normalizer_constant_reward_hand_computed():
     # mean = 17/12; deviations -5/12, 1/12, 4/12 -> population var = (25 + 1 + 16) / 144 / 3 = 7/72.
     norm = DiscountedReturnNormalizer(1, gamma=0.5, eps=0.0, rms_epsilon=0.0)
     out = norm(torch.ones(3, 1))
-    torch.testing.assert_close(out, torch.full((3, 1), 1.0 / math.sqrt(7 / 72)))
-    # the default count epsilon (1e-4, as baselines) only perturbs this slightly
+    torch.testing.assert_close(out, torch.full((3, 1), 1.0 / math.sqrt(7 / 72)), rtol=0, atol=HAND)
+    # the default count epsilon (1e-4, as baselines) only perturbs this slightly: the variance by
+    # ~1e-4 / 3 relative, so 1e-3 is a bound on the epsilon's effect, not on rounding
     norm2 = DiscountedReturnNormalizer(1, gamma=0.5)
     assert norm2(torch.ones(3, 1))[0, 0].item() == pytest.approx(1.0 / math.sqrt(7 / 72), rel=1e-3)
 
@@ -181,15 +192,15 @@ def test_discounted_return_normalizer_carries_return_across_calls_and_resets():
     norm(torch.tensor([2.0]), torch.tensor([False]))
     out = norm(torch.tensor([2.0]), torch.tensor([True]))
     # R values so far: 2, 4 -> var = 1; reward 2 / 1
-    assert out.item() == pytest.approx(2.0)
+    assert out.item() == pytest.approx(2.0, abs=HAND)
     out = norm(torch.tensor([2.0]), torch.tensor([False]))
     # R values: 2, 4, 2 -> mean 8/3, var = ((2/3)^2 * 2 + (4/3)^2) / 3 = 8/9
-    assert out.item() == pytest.approx(2.0 / math.sqrt(8 / 9))
+    assert out.item() == pytest.approx(2.0 / math.sqrt(8 / 9), abs=HAND)
     assert out.shape == (1,)
     state = norm.state_dict()
     again = DiscountedReturnNormalizer(1, gamma=1.0)
     again.load_state_dict(state)
-    torch.testing.assert_close(again.rms.var, norm.rms.var)
+    assert torch.equal(again.rms.var, norm.rms.var)  # exact: a copy
 
 
 # ----------------------------------------------------------------------------- InfoNCE
@@ -211,7 +222,10 @@ def _info_nce_loop(z1: torch.Tensor, z2: torch.Tensor, tau: float) -> float:
 def test_info_nce_matches_loop(tau):
     g = torch.Generator().manual_seed(0)
     z1, z2 = torch.randn(5, 8, generator=g), torch.randn(5, 8, generator=g)
-    assert info_nce(z1, z2, tau).item() == pytest.approx(_info_nce_loop(z1, z2, tau), rel=1e-4)
+    # float32 against a float64 loop: logits are 8-term dot products of unit vectors over tau, and
+    # the log-sum-exp adds 10 of them (tests/tolerance.py)
+    atol = accumulation_atol([8, 8, 10], 1.0 / tau)
+    assert info_nce(z1, z2, tau).item() == pytest.approx(_info_nce_loop(z1, z2, tau), rel=0, abs=atol)
 
 
 def test_info_nce_aligned_views_score_lower_and_backprop():

@@ -4,8 +4,15 @@ from __future__ import annotations
 
 import pytest
 import torch
+from tolerance import elementwise_atol, scale_of
 
 from crl_bench.rl.ppo_math import DiscountedReturnNormalizer, IntrinsicRewardScaler
+
+
+def _same_steps(got: torch.Tensor, expect: torch.Tensor, steps: int) -> None:
+    """The batched scaler against the step-by-step normaliser: the same float32 return recursion
+    (two operations a step) and division, maybe in another order (tests/tolerance.py)."""
+    torch.testing.assert_close(got, expect, rtol=0, atol=elementwise_atol(2 * steps + 2, scale_of(got, expect)))
 
 
 def _rollout(seed=0, t=16, n=3):
@@ -21,13 +28,15 @@ def test_return_std_is_the_step_by_step_return_normaliser():
     ref = DiscountedReturnNormalizer(3, gamma=0.9)
     expect = torch.stack([ref(raw[t], dones[t]) for t in range(len(raw))])
     got = IntrinsicRewardScaler(3, gamma=0.9, stat="return_std")(raw, dones)
-    assert torch.allclose(got, expect)
+    _same_steps(got, expect, len(raw))
 
 
 def test_reward_std_divides_by_the_std_of_all_raw_rewards():
     raw, dones = _rollout()
     got = IntrinsicRewardScaler(3, stat="reward_std")(raw, dones)
-    var = raw.double().var(unbiased=False)  # RunningMeanStd's tiny epsilon count barely moves it
+    var = raw.double().var(unbiased=False)
+    # rtol: RunningMeanStd's epsilon count (1e-4 against 48 samples) moves the result by 1.5e-5
+    # relative here; 1e-3 bounds that effect, not rounding (which is far below it)
     assert torch.allclose(got, raw / torch.sqrt(var).float(), rtol=1e-3)
 
 
@@ -43,7 +52,7 @@ def test_rollout_return_var_uses_one_return_per_env_per_rollout():
     got = scaler(raw, dones)
     assert scaler.rms.count == pytest.approx(3 + 1e-4)  # three samples, not 48
     expect = raw / last.var(unbiased=False).float()
-    assert torch.allclose(got, expect, rtol=1e-3)
+    assert torch.allclose(got, expect, rtol=1e-3)  # the epsilon count: 1e-4 against 3 samples, 3e-4 here
 
 
 @pytest.mark.parametrize("stat", ["return_std", "reward_std", "rollout_return_var"])
@@ -65,7 +74,7 @@ def test_loads_a_checkpoint_of_the_old_normaliser():
     new.load_state_dict(old.state_dict())
     raw2, dones2 = _rollout(2)
     expect = torch.stack([old(raw2[t], dones2[t]) for t in range(len(raw2))])
-    assert torch.allclose(new(raw2, dones2), expect)
+    _same_steps(new(raw2, dones2), expect, len(raw2))
 
 
 def test_unknown_stat_is_named():

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import torch
 from ddp_worker import SIZE, NoiseEnv
+from tolerance import assert_same_sum
 
 from crl_bench.methods import method_class
 from crl_bench.models.encoders import make_encoder
@@ -43,10 +44,13 @@ def _rewards(per_rollout: bool, tmp_path, **overrides) -> torch.Tensor:
 def test_rollout_rewards_match_step_rewards(tmp_path):
     per_step, per_rollout = _rewards(False, tmp_path), _rewards(True, tmp_path)
     assert per_step.shape == (10, 3) and per_step.abs().sum() > 0
-    assert torch.allclose(per_step, per_rollout, atol=1e-6)
+    # the frame means sum SIZE^2 x 3 values per frame in batches of 3 or 30; the normaliser's running
+    # statistics add 10 steps (tests/tolerance.py)
+    assert_same_sum(per_step, per_rollout, [SIZE * SIZE * 3, 10])
 
 
 def test_shuffled_rewards_are_a_permutation_of_the_real_ones(tmp_path):
     real, shuffled = _rewards(True, tmp_path), _rewards(True, tmp_path, reward_shuffle=True)
     assert not torch.equal(real, shuffled)
-    assert torch.allclose(real.flatten().sort().values, shuffled.flatten().sort().values, atol=1e-6)
+    # exact: the same computation twice, then a permutation
+    assert torch.equal(real.flatten().sort().values, shuffled.flatten().sort().values)

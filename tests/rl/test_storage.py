@@ -1,4 +1,8 @@
-"""Tests for crl_bench.rl.storage.RolloutStorage on tiny hand-checked rollouts."""
+"""Tests for crl_bench.rl.storage.RolloutStorage on tiny hand-checked rollouts.
+
+Every comparison is exact (torch.equal): the storage copies and indexes tensors, and the numbers
+checked are integers or quarter-integers, which float32 adds and halves without rounding.
+"""
 
 from __future__ import annotations
 
@@ -59,7 +63,7 @@ def test_insert_bookkeeping():
     assert st.bootstrap_values.tolist() == [[0.0, 0.0], [7.0, 0.0], [0.0, 0.0]]
     assert st.rewards.tolist() == [[1.0, 0.0], [1.0, 2.0], [1.0, 4.0]]
     assert all((s == 0).all() for s in st.state0)
-    torch.testing.assert_close(st.next_state[0], _state(3.0)[0])
+    assert torch.equal(st.next_state[0], _state(3.0)[0])
     obs, state, prev, starts = st.step_inputs()
     assert obs["rgb"][1, 0, 0, 0] == 31 and prev.tolist() == [2, 3] and starts.tolist() == [False, False]
     assert state[1][0, 0, 0] == -3.0
@@ -92,12 +96,12 @@ def test_after_update_carries_last_step_forward():
     obs, state, prev, starts = st.step_inputs()
     assert obs["rgb"][:, 0, 0, 0].tolist() == [30, 31]
     assert prev.tolist() == [2, 3] and starts.tolist() == [False, False]
-    torch.testing.assert_close(st.state0[0], _state(3.0)[0])
-    torch.testing.assert_close(state[1], _state(3.0)[1])
+    assert torch.equal(st.state0[0], _state(3.0)[0])
+    assert torch.equal(state[1], _state(3.0)[1])
     # The carried state is a copy: a new insert does not change state0.
     z = torch.zeros(N)
     st.insert(_obs(4), _state(4.0), z, z, z, z, torch.tensor([True, False]))
-    torch.testing.assert_close(st.state0[0], _state(3.0)[0])
+    assert torch.equal(st.state0[0], _state(3.0)[0])
     assert st.episode_starts[:2].tolist() == [[False, False], [True, False]]
 
 
@@ -106,8 +110,9 @@ def test_compute_gae_uses_ppo_math():
     adv, ret = st.compute_gae(torch.tensor([2.0, 1.0]), gamma=0.5, lam=1.0)
     # env 0: t2: 1 + 0.5*2 - 2 = 0; t1 (truncated): 1 + 0.5*7 - 1 = 3.5; t0: 1 + 0.5*1 - 0 + 0.5*3.5 = 3.25
     # env 1: t2: 4 + 0.5*1 - 0.5 = 4; t1: 2 + 0.5*0.5 - 0.5 + 0.5*4 = 3.75; t0 (terminated): 0 - 0.5
-    torch.testing.assert_close(adv, torch.tensor([[3.25, -0.5], [3.5, 3.75], [0.0, 4.0]]))
-    torch.testing.assert_close(ret, adv + st.values)
+    # Exact: every number here is a multiple of 1/4 below 16, so float32 adds and halves it without rounding.
+    assert torch.equal(adv, torch.tensor([[3.25, -0.5], [3.5, 3.75], [0.0, 4.0]]))
+    assert torch.equal(ret, adv + st.values)
 
 
 @pytest.mark.parametrize("num_mb", [1, 2, 3, 5])
@@ -141,12 +146,12 @@ def test_minibatches_cover_every_env_once_with_whole_sequences(num_mb):
         assert n // num_mb <= b <= -(-n // num_mb)
         assert mb["obs"]["x"].shape == (t, b) and mb["actions"].shape == (t, b)
         assert mb["state0"][0].shape == (1, b, 3)
-        # Whole sequences of the right envs, in time order.
-        torch.testing.assert_close(mb["obs"]["x"], idx.float() + 100.0 * torch.arange(t).view(t, 1))
+        # Whole sequences of the right envs, in time order (exact: indexing, and integer-valued floats).
+        assert torch.equal(mb["obs"]["x"], idx.float() + 100.0 * torch.arange(t).view(t, 1))
         assert torch.equal(mb["actions"], idx + 10 * torch.arange(t).view(t, 1))
-        torch.testing.assert_close(mb["state0"][0][0, :, 0], idx.float())
-        torch.testing.assert_close(mb["advantages"], adv[:, idx])
-        torch.testing.assert_close(mb["returns"], ret[:, idx])
+        assert torch.equal(mb["state0"][0][0, :, 0], idx.float())
+        assert torch.equal(mb["advantages"], adv[:, idx])
+        assert torch.equal(mb["returns"], ret[:, idx])
         for key in ("prev_actions", "episode_starts", "log_probs", "values"):
             assert mb[key].shape == (t, b)
     assert sorted(seen) == list(range(n))

@@ -4,6 +4,7 @@ import json
 
 import numpy as np
 import pytest
+from tolerance import elementwise_atol
 
 from crl_bench.scenes import furniture as F
 from crl_bench.scenes import textures as T
@@ -57,18 +58,21 @@ def test_builds_valid_bounded_geometry(category):
             assert n.shape == v.shape and uv.shape == (len(v), 2)
             assert np.isfinite(v).all() and np.isfinite(n).all() and np.isfinite(uv).all()
             assert int(f.max()) < len(v)
-            np.testing.assert_allclose(np.linalg.norm(n, axis=1), 1.0, atol=1e-4)
-            assert np.all(np.abs(v[:, 0]) <= hx + 1e-6)
-            assert np.all(np.abs(v[:, 1]) <= hy + 1e-6)
-            assert v[:, 2].min() >= -1e-6 and v[:, 2].max() <= m.height + 1e-6
+            # unit normals rotated in float64 and stored as float32: a few roundings (tests/tolerance.py)
+            np.testing.assert_allclose(np.linalg.norm(n, axis=1), 1.0, rtol=0, atol=elementwise_atol(8, 1.0))
+            eps = elementwise_atol(4, max(hx, hy, m.height))  # float32 vertices placed by a few operations
+            assert np.all(np.abs(v[:, 0]) <= hx + eps)
+            assert np.all(np.abs(v[:, 1]) <= hy + eps)
+            assert v[:, 2].min() >= -eps and v[:, 2].max() <= m.height + eps
             assert part.material in T.TEXTURE_FAMILIES
             assert len(part.color) == 4 and all(0.0 <= c <= 1.0 for c in part.color)
             ntri += len(f)
         assert ntri <= 400, (category, seed, ntri)
         # the model touches the floor and reaches its stated height
         allv = m.merged().vertices
-        assert abs(allv[:, 2].min()) < 1e-6
-        assert abs(allv[:, 2].max() - m.height) < 1e-5
+        eps = elementwise_atol(4, m.height)
+        assert abs(allv[:, 2].min()) < eps
+        assert abs(allv[:, 2].max() - m.height) < eps
 
 
 @pytest.mark.parametrize("category", F.CATEGORIES)
@@ -103,7 +107,7 @@ def test_distinct_categories_give_distinct_geometry():
         va = _build(a, 0).merged().vertices
         for b in F.CATEGORIES[i + 1:]:
             vb = _build(b, 0).merged().vertices
-            assert va.shape != vb.shape or not np.allclose(va, vb)
+            assert va.shape != vb.shape or not np.allclose(va, vb)  # other furniture, not other rounding
 
 
 def test_front_faces_minus_y():

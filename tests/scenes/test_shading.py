@@ -9,6 +9,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import sapien
+from tolerance import elementwise_atol
 
 import crl_bench.envs  # noqa: F401  (registers the tasks)
 from crl_bench.embodiment import AgentConfig
@@ -109,7 +110,9 @@ def test_atlas_image_layout():
 def test_atlas_uvs_keep_the_repeat_and_name_the_cell():
     uvs = np.array([[-2.25, 3.5], [1.75, 5.0]], np.float32)
     out = atlas_uvs(uvs, ATLAS_COLUMNS + 2)  # row 1, column 2
-    np.testing.assert_allclose(out - uvs, [[3 + 2 * ATLAS_UV_STRIDE, -3 + ATLAS_UV_STRIDE]] * 2)  # whole repeats
+    # whole repeats; float32 additions and a floor on values up to |out| (tests/tolerance.py)
+    np.testing.assert_allclose(out - uvs, [[3 + 2 * ATLAS_UV_STRIDE, -3 + ATLAS_UV_STRIDE]] * 2, rtol=0,
+                               atol=elementwise_atol(4, float(np.abs(out).max())))
     np.testing.assert_array_equal(np.floor(out / ATLAS_UV_STRIDE), [[2, 1], [2, 1]])
     with pytest.raises(ValueError, match="spans .* texture repeats"):
         atlas_uvs(np.array([[0.0, 0.0], [ATLAS_UV_STRIDE + 1, 0.0]], np.float32), 0)

@@ -58,7 +58,7 @@ def test_visible_structure(family):
     lum = img[..., :3].mean(axis=2)
     threshold = 0.5 if family == "plain" else 2.0
     assert lum.std() > threshold
-    # the texture keeps the requested colour on average
+    # the texture keeps the requested colour on average (not rounding: the pattern's own spread)
     np.testing.assert_allclose(img[..., :3].mean(axis=(0, 1)) / 255.0, COLOR, atol=0.15)
 
 
