@@ -28,8 +28,8 @@ class AgentConfig:
     """TURN_LEFT/RIGHT angle (degrees)."""
     tilt_angle: float = 10.0
     """LOOK_UP/DOWN angle (degrees; the paper's text, the authors' code used 30)."""
-    max_tilt: float = 30.0
-    """Camera pitch is clipped to +-max_tilt degrees."""
+    max_tilt: float | None = 30.0
+    """Camera pitch is clipped to +-max_tilt degrees (None: no limit, the pitch wraps to [-180, 180))."""
     camera_height: float = 0.88
     """Camera height above the floor (m)."""
     hfov: float = 79.0
@@ -45,7 +45,23 @@ class AgentConfig:
 
 
 DEFAULT_AGENT = AgentConfig()
-"""The default embodiment."""
+"""The default embodiment (habitat's ObjectNav MP3D agent; every downstream task's)."""
+AGENTS: dict[str, AgentConfig] = {
+    "habitat_objectnav": DEFAULT_AGENT,
+    "crl_authors": AgentConfig(tilt_angle=30.0, max_tilt=None, camera_height=1.25, hfov=90.0, allow_sliding=True),
+}
+"""Named embodiments a pretraining run can explore with (``PretrainConfig.agent``):
+``habitat_objectnav``, the downstream tasks' agent; ``crl_authors``, the CRL authors' pretraining
+agent (their habitat PointNav config in yilundu/crl: look up/down by 30 degrees with no limit,
+camera at 1.25 m, hfov 90, sliding on; the paper's text says 10-degree tilts and is silent on the
+rest)."""
+
+
+def agent_config(name: str) -> AgentConfig:
+    """The embodiment named ``name`` (:data:`AGENTS`); ValueError naming the valid names."""
+    if name not in AGENTS:
+        raise ValueError(f"unknown agent {name!r}; valid agents: {', '.join(AGENTS)}")
+    return AGENTS[name]
 
 
 class GridBatch:
@@ -154,8 +170,12 @@ def step_agents(state: AgentState, action: torch.Tensor, cfg: AgentConfig, grids
     turn = turn_table[action] * live
     wrapped = torch.remainder(state.heading + turn + np.pi, 2 * np.pi) - np.pi
     state.heading = torch.where(turn != 0, wrapped, state.heading)  # no drift when not turning
-    lim = np.deg2rad(cfg.max_tilt)
-    state.pitch = torch.clamp(state.pitch + tilt_table[action] * live, -lim, lim)
+    pitch = state.pitch + tilt_table[action] * live
+    if cfg.max_tilt is None:  # no limit: the camera turns over (wrapped to [-pi, pi))
+        state.pitch = torch.where(pitch != state.pitch, torch.remainder(pitch + np.pi, 2 * np.pi) - np.pi, pitch)
+    else:
+        lim = np.deg2rad(cfg.max_tilt)
+        state.pitch = torch.clamp(pitch, -lim, lim)
     if stop_freezes:
         state.called_stop = state.called_stop | (action == STOP)
     state.last_collision = fwd & ~ok

@@ -120,15 +120,24 @@ def episodes(task: str = "all", split: str = "all") -> int:
     return 0
 
 
-def evaluate(task: str = "objectnav", agent: Literal["oracle", "random"] = "oracle", split: str | None = None,
+def evaluate(task: str = "objectnav",
+             agent: Literal["oracle", "random", "random-stop", "forward-plus"] = "oracle", split: str | None = None,
              episodes: int | None = None, seed: int = 0, out: Path | None = None,
              profile: Literal["smoke", "small", "paper"] | None = None, video: Path | None = None,
-             videos: int = 3) -> int:
+             videos: int = 3, policy: tuple[Path, ...] = ()) -> int:
     """Evaluate the oracle or a random agent on a task's fixed episodes; print the mean metrics.
 
+    ``--task explore`` is the held-out exploration evaluation (:mod:`crl_bench.harness.exploration`):
+    500-step episodes from the first start pose of each ``val`` house, every coverage metric, mean
+    (SE); ``--policy RUN ...`` explores with pretraining runs' policies (one row per method and
+    variant, the SE over its runs), else with ``--agent random`` (the walker), ``random-stop`` (the
+    CRL authors' random agent) or ``forward-plus``.
+
     Args:
-        task: pointnav, objectnav, imagenav (or explore with the random agent: coverage only).
-        agent: oracle (geodesic shortest-path follower) or random (uniform actions).
+        task: pointnav, objectnav, imagenav, instructionnav, or explore (coverage).
+        agent: oracle (geodesic shortest-path follower) or random (uniform actions; on explore the
+            walker without STOP), random-stop and forward-plus (explore only).
+        policy: pretraining run directories whose exploration policies explore (task explore).
         split: episode set (train, val, test; instructionnav: train, val_seen, val_unseen); default:
             the task's validation set (``VAL_SPLIT``: val; instructionnav: val_unseen).
         episodes: evaluate only the first N episodes.
@@ -143,8 +152,13 @@ def evaluate(task: str = "objectnav", agent: Literal["oracle", "random"] = "orac
     from crl_bench.harness.evaluate import OracleAgent, RandomAgent, make_eval_env, summarize, write_records
     from crl_bench.registry import task_info
 
+    if task == "explore" and (policy or agent != "oracle"):
+        return _evaluate_exploration(agent, policy, split or "val", episodes, seed, out)
     if agent == "oracle" and not task_info(task).has_goal:
-        raise ValueError(f"the {task} task has no goal, so no oracle; use --agent random")
+        raise ValueError(f"the {task} task has no goal, so no oracle; use --agent random, random-stop or "
+                         "forward-plus, or --policy RUN")
+    if policy or agent not in ("oracle", "random"):
+        raise ValueError(f"--policy and --agent {agent} are for --task explore (the held-out exploration evaluation)")
     env_kwargs, indices = {}, None
     if profile is not None:
         from crl_bench.harness.downstream import eval_episode_indices
@@ -174,4 +188,25 @@ def evaluate(task: str = "objectnav", agent: Literal["oracle", "random"] = "orac
         (out / "summary.json").write_text(json.dumps({"task": task, "agent": agent, "split": split,
                                                       "episodes": n, **summary}, indent=2))
     env.close()
+    return 0
+
+
+def _evaluate_exploration(agent: str, policy: tuple[Path, ...], split: str, episodes: int | None, seed: int,
+                          out: Path | None) -> int:
+    """``crl-bench evaluate --task explore``: the policies of the runs (else the agent), a table."""
+    from crl_bench.harness import exploration as X
+    from crl_bench.harness.evaluate import write_records
+
+    results: dict[str, list[dict]] = {}
+    jobs = [(None, Path(p)) for p in policy] or [(agent, None)]
+    for name, run in jobs:
+        records, label = X.evaluate_agent(name, run, split=split, episodes=episodes, seed=seed)
+        results.setdefault(label, []).append(X.summary(records))
+        if out is not None:
+            stem = run.name if run is not None else name
+            write_records(records, Path(out) / "episodes" / f"{stem}.jsonl")
+    md, _ = X.table(results)
+    print(md, end="")
+    if out is not None:
+        print(f"wrote {X.write_table(results, out)}")
     return 0

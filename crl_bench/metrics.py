@@ -5,7 +5,8 @@
 - SPL (Anderson et al. 2018): ``S * l / max(l, p)``, with ``l`` the geodesic distance from the
   start to the goal and ``p`` the length of the agent's path (sum of Euclidean step lengths).
 - SoftSPL: ``max(0, 1 - d_T / l) * l / max(l, p)``, i.e. SPL with success replaced by progress.
-- Coverage: number of distinct floor tiles (0.1 m cells) visited in an episode.
+- Coverage (exploration): the tiles, swept cells, seen floor, rooms and categories of
+  :data:`COVERAGE_METRICS`, defined (and tracked per step) in :mod:`crl_bench.envs.coverage`.
 
 Instruction following (VLN-CE, ``habitat_extensions/measures.py``; Ilharco et al. 2019, "General
 Evaluation for Instruction Conditioned Navigation using Dynamic Time Warping"):
@@ -31,10 +32,14 @@ GOAL_METRICS = ("success", "spl", "softspl", "distance_to_goal")
 """The metrics of a goal task (habitat's measures), in table order."""
 INSTRUCTION_METRICS = ("success", "spl", "ndtw", "sdtw", "oracle_success", "path_length", "distance_to_goal")
 """The metrics of instruction following (VLN-CE's measures), in table order."""
-COVERAGE_METRICS = ("tiles_visited",)
-"""The metric of an exploration task: distinct floor tiles visited in the episode."""
+COVERAGE_METRICS = ("endpoint_tiles", "swept_cells_1m", "swept_cells_0p5m", "swept_share_1m", "seen_area",
+                    "seen_share", "rooms_entered", "rooms_share", "categories_seen")
+"""The coverage metrics of every navigation env, in table order (defined in :mod:`crl_bench.envs.coverage`):
+the CRL authors' endpoint tiles, floor cells swept at 1 m and 0.5 m (and the 1 m share of the house),
+seen floor (m², share: Active Neural SLAM's coverage), rooms entered (count, share), object
+categories seen."""
 TILE_SIZE = 0.1
-"""Side (m) of the floor tiles that coverage counts."""
+"""Side (m) of the endpoint tiles (the CRL authors' rounding of the position to 0.1 m)."""
 
 
 def success(called_stop: torch.Tensor, distance_to_goal: torch.Tensor, success_distance: float) -> torch.Tensor:

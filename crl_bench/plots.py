@@ -1,5 +1,6 @@
 """Curves from run directories: the paper's exploration figures (tiles explored per episode and
-the contrastive loss of the collected data over pretraining, Figures 3 and 4), one line per run."""
+the contrastive loss of the collected data over pretraining, Figures 3 and 4), one line per run,
+with the coverage that measures exploration beside the paper's tiles (:mod:`crl_bench.envs.coverage`)."""
 
 from __future__ import annotations
 
@@ -25,8 +26,29 @@ def save_figure(fig, out: Path) -> Path:
     return out
 
 
+OLD_COLUMNS = {"episode_tiles_visited": "episode_endpoint_tiles"}
+"""Columns of older ``metrics.csv`` files under their current names (the same numbers)."""
+VARIANT_FIELDS = ("reward_norm_stat", "crl_reward_pairs", "crl_reward_offset", "agent", "gps_compass",
+                  "reward_shuffle", "stop_ends_episode", "house_steps")
+"""Config fields whose non-default value names a run's variant in its label (``crl [crl_reward_pairs=8]``)."""
+
+
+def run_label(config: dict) -> str:
+    """A run's label: its method, and each :data:`VARIANT_FIELDS` value that differs from
+    :class:`~crl_bench.profiles.PretrainConfig`'s default (fields an older run lacks count as default)."""
+    from dataclasses import fields
+
+    from crl_bench.profiles import PretrainConfig
+
+    defaults = {f.name: f.default for f in fields(PretrainConfig)}
+    changed = [f"{k}={config[k]}" for k in VARIANT_FIELDS if k in config and k in defaults and config[k] != defaults[k]]
+    method = config.get("method", "?")
+    return f"{method} [{', '.join(changed)}]" if changed else method
+
+
 def read_metrics(run_dir: Path) -> tuple[str, list[dict]]:
-    """(label, rows) of a run directory's ``metrics.csv`` (label: the method from config.json)."""
+    """(label, rows) of a run directory's ``metrics.csv`` (label: :func:`run_label` of its config.json;
+    older column names read as today's, :data:`OLD_COLUMNS`)."""
     run_dir = Path(run_dir)
     path = run_dir / "metrics.csv"
     if not path.exists():
@@ -34,8 +56,13 @@ def read_metrics(run_dir: Path) -> tuple[str, list[dict]]:
     label = run_dir.name
     cfg = run_dir / "config.json"
     if cfg.exists():
-        label = json.loads(cfg.read_text()).get("method", label)
-    return label, list(csv.DictReader(open(path)))
+        label = run_label(json.loads(cfg.read_text()))
+    rows = list(csv.DictReader(open(path)))
+    for r in rows:
+        for old, new in OLD_COLUMNS.items():
+            if old in r and new not in r:
+                r[new] = r.pop(old)
+    return label, rows
 
 
 def _series(rows: list[dict], key: str) -> tuple[list[float], list[float]]:
@@ -49,7 +76,9 @@ def _series(rows: list[dict], key: str) -> tuple[list[float], list[float]]:
 
 
 def plot_exploration(run_dirs: list[Path], out: Path,
-                     keys=(("episode_tiles_visited", "tiles explored per episode"),
+                     keys=(("episode_endpoint_tiles", "tiles explored per episode (the authors' end points)"),
+                           ("episode_swept_cells_1m", "1 m floor cells swept per episode"),
+                           ("episode_seen_share", "share of the house's floor seen per episode"),
                            ("contrastive_loss", "contrastive loss of collected data"))) -> Path:
     """One PNG with a panel per metric and a line per run."""
     runs = [read_metrics(d) for d in run_dirs]
@@ -95,7 +124,9 @@ def _seed_curves(runs: list[list[dict]], key: str, bins: int = 40) -> tuple[list
 
 
 DIAGNOSTIC_PANELS = (
-    ("episode_tiles_visited", "tiles explored per episode"),
+    ("episode_endpoint_tiles", "tiles explored per episode (the authors' end points)"),
+    ("episode_swept_cells_1m", "1 m floor cells swept per episode"),
+    ("episode_seen_share", "share of the house's floor seen per episode"),
     ("contrastive_loss", "contrastive loss of collected data"),
     (("crl_reward_rollout", "crl_reward_heldout"), "CRL reward: rollout (solid) vs held-out (dashed)"),
     (("crl_reward_aug_std", "crl_reward_frame_std"), "reward std: augmentations (solid) vs frames (dashed)"),
@@ -137,11 +168,14 @@ def plot_diagnostics(run_dirs: list[Path], out: Path, panels=DIAGNOSTIC_PANELS) 
     return save_figure(fig, out)
 
 
-SUMMARY_KEYS = ("episode_tiles_visited", "episode_length", "tiles_per_250_steps", "forward_moves_per_episode",
-                "tiles_per_forward_move", "contrastive_loss",
+SUMMARY_KEYS = ("episode_endpoint_tiles", "episode_length", "tiles_per_250_steps", "forward_moves_per_episode",
+                "tiles_per_forward_move", "episode_swept_cells_1m", "episode_swept_cells_0p5m",
+                "episode_swept_share_1m", "episode_seen_area", "episode_seen_share", "episode_rooms_share",
+                "episode_categories_seen", "contrastive_loss",
                 "crl_reward_rollout", "crl_reward_heldout", "crl_reward_aug_std", "crl_reward_frame_std", "same_frame",
                 "blocked_forward", "pitch_at_limit", "act_STOP", "act_MOVE_FORWARD", "pixel_diversity")
-"""Columns :func:`exploration_summary` reports. ``tiles_per_250_steps`` is derived, per run: the
+"""Columns :func:`exploration_summary` reports: the coverage of finished episodes
+(:mod:`crl_bench.envs.coverage`), losses and diagnostics. ``tiles_per_250_steps`` is derived, per run: the
 window's mean tiles per episode over its mean episode length, x 250 (an exploration episode), so
 an agent whose episodes end early (pointnav's STOP) compares with the explorers per step.
 ``forward_moves_per_episode`` is the window's mean share of steps that were unblocked forward
@@ -179,13 +213,13 @@ def exploration_summary(run_dirs: list[Path], last_fraction: float = 0.2) -> tup
                 tail = [y for x, y in zip(xs, ys) if x > (1 - last_fraction) * top]
                 if tail:
                     run[k] = sum(tail) / len(tail)
-            if run.get("episode_length") and "episode_tiles_visited" in run:
-                run["tiles_per_250_steps"] = 250 * run["episode_tiles_visited"] / run["episode_length"]
+            if run.get("episode_length") and "episode_endpoint_tiles" in run:
+                run["tiles_per_250_steps"] = 250 * run["episode_endpoint_tiles"] / run["episode_length"]
             moved = run.pop("moved_share", None)
             if moved is not None and "episode_length" in run:
                 run["forward_moves_per_episode"] = moved * run["episode_length"]
-                if moved > 0 and "episode_tiles_visited" in run:
-                    run["tiles_per_forward_move"] = run["episode_tiles_visited"] / run["forward_moves_per_episode"]
+                if moved > 0 and "episode_endpoint_tiles" in run:
+                    run["tiles_per_forward_move"] = run["episode_endpoint_tiles"] / run["forward_moves_per_episode"]
             for k, v in run.items():
                 per_key.setdefault(k, []).append(v)
         stats = {k: mean_se(v) for k, v in per_key.items()}

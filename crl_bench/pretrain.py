@@ -15,6 +15,7 @@ from pathlib import Path
 import torch
 
 from crl_bench.checkpoint import CheckpointError, load_encoder, save_encoder
+from crl_bench.embodiment import agent_config
 from crl_bench.methods import method_class
 from crl_bench.models.encoders import make_encoder
 from crl_bench.models.policy import ActorCritic
@@ -56,13 +57,15 @@ def run_pretraining(cfg: PretrainConfig, out: Path, resume: bool = False, weight
     method = cls(cfg, device)
     task = getattr(cls, "task", cfg.task)
     split = "train" if cls.kind == "downstream" else cfg.split
-    env_kwargs = {"max_episode_steps": cfg.max_episode_steps, "image_size": cfg.image_size}
+    env_kwargs = {"max_episode_steps": cfg.max_episode_steps, "image_size": cfg.image_size,
+                  "agent_config": agent_config(cfg.agent)}
     info = task_info(task)
     env_kwargs["min_steps_per_house"] = cfg.house_steps  # houses kept for cfg.house_steps steps (habitat)
     if info.has_goal:
         env_kwargs["episodes"] = "random"  # downstream training draws fresh episodes in the train houses
-    else:  # the exploration schedule: STOP as cfg says
+    else:  # the exploration schedule: STOP as cfg says; the policy's own position if asked
         env_kwargs["stop_ends_episode"] = cfg.stop_ends_episode
+        env_kwargs["gps_compass"] = cfg.gps_compass
     envs = make_vector_env(task, cfg.num_envs, seed=distributed.worker_seed(cfg.seed), backend=cfg.backend,
                            split=split, worker_restarts=cfg.worker_restarts, worker_timeout_s=cfg.worker_timeout_s,
                            **env_kwargs)
@@ -70,8 +73,8 @@ def run_pretraining(cfg: PretrainConfig, out: Path, resume: bool = False, weight
         policy = None
         if cls.uses_policy:
             enc_name = cfg.encoder if cls.kind == "downstream" else cfg.policy_encoder
-            policy = ActorCritic(make_encoder(enc_name, cfg.image_size), info.goal_key,
-                                 hidden_size=cfg.hidden_size).to(device)
+            goal = "gps_compass" if cfg.gps_compass and not info.has_goal else info.goal_key
+            policy = ActorCritic(make_encoder(enc_name, cfg.image_size), goal, hidden_size=cfg.hidden_size).to(device)
             if cls.kind == "downstream":
                 method.policy = policy
         trainer = PPOTrainer(cfg, envs, policy, method, out, intrinsic=cls.kind == "explore", device=device)

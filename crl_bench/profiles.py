@@ -125,6 +125,15 @@ class PretrainConfig(PPOConfig):
     ``reward_std``: the running std of the raw rewards (the paper's words taken literally);
     ``rollout_return_var``: the running *variance* of the discounted return with one sample per
     env per rollout (the authors' code, yilundu/crl, as REFERENCES.md and issue 12 record it)."""
+    crl_reward_offset: float = 1.0
+    """The constant the CRL reward adds to ``-sim(z1, z2)`` (the paper, l. 268: "we further add a
+    constant of 1 to all rewards"; the authors' code, yilundu/crl: 1.2). The reward is divided by a
+    scale, never centred, so the constant is a per-step bonus for not ending an episode."""
+    crl_reward_pairs: int = 1
+    """Pairs of augmented views the CRL reward of a frame is averaged over (1: the paper's
+    ``r = -sim(x1, x2)`` of one pair, as the authors' code). K > 1 is a variance-reduction variant,
+    not the paper's: one pair's reward is mostly augmentation noise (its std across draws is
+    1.5-1.6x its std across frames at ``small``)."""
     reward_shuffle: bool = False
     """Ablation control: permute the normalised intrinsic rewards within each rollout before PPO
     sees them (same distribution, no content). Never on in a real run."""
@@ -137,6 +146,20 @@ class PretrainConfig(PPOConfig):
     house schedule of the ``pointnav`` method's PointNav training (habitat applies the setting to
     every task; before, that method loaded a new house on every episode, ~16 s an update at
     ``small`` once its episodes shortened to ~10 steps)."""
+    agent: str = "habitat_objectnav"
+    """The embodiment pretraining explores with (``crl_bench.embodiment.AGENTS``):
+    ``habitat_objectnav``, the downstream tasks' agent (habitat's ObjectNav MP3D config: hfov 79,
+    camera at 0.88 m, no sliding, 10-degree tilts clamped at +-30: the paper, l. 277, "look up by
+    10 degrees and look down by 10 degrees"); ``crl_authors``, the CRL authors' pretraining agent
+    (their habitat PointNav config, yilundu/crl: 30-degree tilts without a limit, camera at 1.25
+    m, hfov 90, sliding on). The paper is silent on the camera and sliding; downstream tasks keep
+    their own agent whatever this is."""
+    gps_compass: bool = False
+    """The exploration policy also observes ``gps_compass`` (its position and heading relative to
+    the episode's start: habitat's EpisodicGPS and EpisodicCompass sensors). Off: the paper, l.
+    277, "our observation space consists of only 256 x 256 RGB observations". The authors' code
+    pretrains inside PointNav, whose policy sees ``pointgoal_with_gps_compass`` (the vector to a
+    goal it is not rewarded for); this is its goal-free counterpart."""
     stop_ends_episode: bool = True
     """STOP ends an exploration episode (the authors pretrain inside habitat's PointNav, where STOP
     ends it; the paper is silent). False: STOP is a no-op that keeps the view (before issue 12)."""
@@ -200,6 +223,12 @@ class PretrainConfig(PPOConfig):
         for name, valid in (("reward_norm_stat", REWARD_NORM_STATS), ("rep_sampling", REP_SAMPLING)):
             if getattr(self, name) not in valid:
                 raise ValueError(f"{name}={getattr(self, name)!r} is not one of {', '.join(valid)}")
+        if isinstance(self.crl_reward_pairs, bool) or not isinstance(self.crl_reward_pairs, int) \
+                or self.crl_reward_pairs < 1:
+            raise ValueError(f"crl_reward_pairs must be an int >= 1, got {self.crl_reward_pairs!r}")
+        from crl_bench.embodiment import agent_config
+
+        agent_config(self.agent)  # a named error for an unknown agent
         if not isinstance(self.house_steps, int) or self.house_steps < 0:
             raise ValueError(f"house_steps must be an int >= 0, got {self.house_steps!r}")
         if (self.lpips_vgg_weights is None) != (self.lpips_lin_weights is None):

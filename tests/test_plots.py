@@ -58,11 +58,11 @@ def test_diagnostics_plot_and_summary_over_seeds(tmp_path):
             _diag_run(dirs[-1], m, off)
     assert plot_diagnostics(dirs, tmp_path / "d.png").read_bytes()[:4] == b"\x89PNG"
     text, numbers = exploration_summary(dirs)
-    tiles = numbers["crl"]["episode_tiles_visited"]
+    tiles = numbers["crl"]["episode_endpoint_tiles"]
     # last 20% of 1000 frames: updates 9 and 10 -> per seed 9.5 and 11.5; mean 10.5, se 1.0
     assert numbers["crl"]["runs"] == 2 and tiles["mean"] == 10.5 and abs(tiles["se"] - 1.0) < 1e-12
-    assert numbers["random"]["episode_tiles_visited"]["mean"] == 14.5
-    assert numbers["random"]["episode_tiles_visited"]["se"] is None  # one run: no standard error
+    assert numbers["random"]["episode_endpoint_tiles"]["mean"] == 14.5
+    assert numbers["random"]["episode_endpoint_tiles"]["se"] is None  # one run: no standard error
     # per step, as if the episodes were 250 steps long: 250 / 50 x (9.5, 11.5) -> 52.5 (5.0)
     per_step = numbers["crl"]["tiles_per_250_steps"]
     assert per_step["mean"] == 52.5 and abs(per_step["se"] - 5.0) < 1e-12

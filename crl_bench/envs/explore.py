@@ -4,16 +4,20 @@
 
 - Description: the agent explores a procedurally generated house; there is no goal. Pretraining
   methods supply their own intrinsic reward; as a downstream task (``crl-bench run --task
-  explore``) the dense reward is coverage: 0.1 per floor tile visited for the first time.
+  explore``) the dense reward is coverage: 0.1 per endpoint tile visited for the first time.
 - Randomizations: on every reset a random house of the split (default ``pretrain``) and a random
   navigable start pose (heading uniform in [-pi, pi)); ``episodes="fixed"`` replays the committed
   start poses of ``tasks/explore/<split>.json`` (train, val, test).
 - Success: none. ``STOP`` is a no-op and episodes end at the step limit (500 by default); with
   ``stop_ends_episode=True`` (what pretraining uses, as the CRL authors pretrain inside PointNav)
   STOP ends the episode (``info["fail"]``, ManiSkill's termination flag).
-- Metrics: ``info["tiles_visited"]``: distinct 0.1 m floor tiles visited in the episode (the CRL
-  authors' coverage measure); ``info["blocked"]`` (the last forward move hit something) and
-  ``info["pitch_at_limit"]`` (diagnostics of every task).
+- Metrics: the coverage of :mod:`crl_bench.envs.coverage` (every task reports it):
+  ``info["endpoint_tiles"]``, distinct 0.1 m tiles of the step end points (the CRL authors'
+  measure, which counts unblocked forward moves more than new places); ``swept_cells_1m`` /
+  ``swept_cells_0p5m`` (floor cells the path crossed) and ``swept_share_1m``; ``seen_area`` (m²) and
+  ``seen_share`` (navigable floor in view within 3.2 m: Active Neural SLAM's coverage);
+  ``rooms_entered`` / ``rooms_share``; ``categories_seen``. Also ``info["blocked"]`` (the last
+  forward move hit something) and ``info["pitch_at_limit"]`` (diagnostics of every task).
 - Observations: ``rgb`` (N, H, W, 3) uint8.
 """
 
@@ -26,7 +30,8 @@ from crl_bench.envs.nav_base import NavEnv
 from crl_bench.metrics import COVERAGE_METRICS
 
 COVERAGE_REWARD = 0.1
-"""Downstream reward per newly visited 0.1 m tile (a 0.25 m step forward visits 2-3)."""
+"""Downstream reward per newly visited endpoint tile (an unblocked 0.25 m forward move ends on a new
+0.1 m tile unless it ends within 5 cm of an earlier end point)."""
 
 
 @register_env("CRL-Explore-v0", max_episode_steps=500)
@@ -60,11 +65,11 @@ class ExploreEnv(NavEnv):
         super()._initialize_episode(env_idx, options)
         if not hasattr(self, "prev_tiles") or self.prev_tiles.shape[0] != self.num_envs:
             self.prev_tiles = torch.zeros(self.num_envs, device=self.device)
-        self.prev_tiles[env_idx] = self.visited[env_idx].flatten(1).sum(dim=1).float()
+        self.prev_tiles[env_idx] = self.coverage.visited[env_idx].flatten(1).sum(dim=1).float()
 
     def compute_dense_reward(self, obs, action, info: dict):
-        """Coverage: :data:`COVERAGE_REWARD` per tile visited for the first time this step."""
-        tiles = info["tiles_visited"].float()
+        """Coverage: :data:`COVERAGE_REWARD` per endpoint tile visited for the first time this step."""
+        tiles = info["endpoint_tiles"].float()
         reward = COVERAGE_REWARD * (tiles - self.prev_tiles)
         self.prev_tiles = tiles.clone()
         return reward

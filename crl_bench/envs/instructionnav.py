@@ -192,10 +192,10 @@ class InstructionNavEnv(NavEnv):
         return {self.GOAL_KEY: self.instruction_tokens.clone(), self.LENGTH_KEY: self.instruction_length.clone()}
 
     # ------------------------------------------------------------------ metrics
-    def _after_move(self) -> None:
+    def _after_move(self, prev: torch.Tensor | None = None) -> None:
         """Extend the DTW of the path where the agent moved (VLN-CE adds a position only when it
         differs from the last) and note whether it came within the success distance."""
-        super()._after_move()
+        super()._after_move(prev)
         moved = (self.agent_pos != self.dtw_position).any(dim=1)
         row = metrics.dtw_row(self.dtw_row, self.reference, self.agent_pos)
         self.dtw_row = torch.where(moved[:, None], row, self.dtw_row)

@@ -25,11 +25,13 @@ from crl_bench.doctor import check_rendering
 from crl_bench.embodiment import ACTION_NAMES, DEFAULT_AGENT, AgentConfig, AgentState, GridBatch, step_agents
 from crl_bench.envs.camera import HouseCameraMixin
 from crl_bench.envs.checks import check_actions, check_env_args, unreachable
+from crl_bench.envs.coverage import Coverage, HouseMaps
 from crl_bench.envs.episodes import EPISODE_SETS, Episode, EpisodeSet
 from crl_bench.envs.goals import GoalFieldsMixin
 from crl_bench.envs.oracle import ShortestPathFollower
 from crl_bench.envs.schedule import EpisodeSchedule
 from crl_bench.envs.state import StateMixin
+from crl_bench.scenes.furniture import CATEGORIES
 from crl_bench.scenes.goal_fields import GoalFieldBatch, GoalFields, candidate_limit
 from crl_bench.scenes.house import HouseConfig
 from crl_bench.scenes.shading import DEFAULT_SHADER, check_shader
@@ -55,6 +57,9 @@ class NavEnv(StateMixin, GoalFieldsMixin, HouseCameraMixin, BaseEnv):
             (default 1: more torch threads slow lavapipe by up to 3.5x, see BENCHMARKS.md); None
             leaves them alone. Ignored on GPU.
         shader: the camera's shader pack, ``"lambert"`` (default) or ManiSkill's ``"minimal"``.
+        gps_compass: also observe ``gps_compass`` (3,): the agent's position relative to the
+            episode's start, in the start's frame (x forward, y left; m), and its heading relative to
+            the start's (rad, [-pi, pi)): habitat's ``EpisodicGPSSensor`` and ``EpisodicCompassSensor``.
         **kwargs: passed to ManiSkill's ``BaseEnv`` (``num_envs``, ``sim_backend``, ``render_mode``).
     """
 
@@ -102,7 +107,7 @@ class NavEnv(StateMixin, GoalFieldsMixin, HouseCameraMixin, BaseEnv):
                  house_indices: list[int] | None = None, agent_config: AgentConfig | None = None,
                  distance_range: tuple[float, float] | None = None, episodes_per_house: int = 1,
                  min_steps_per_house: int = 0, slack_reward: float | None = None,
-                 torch_threads: int | None = 1, shader: str = DEFAULT_SHADER,
+                 torch_threads: int | None = 1, shader: str = DEFAULT_SHADER, gps_compass: bool = False,
                  robot_uids="none", **kwargs):
         check_env_args(image_size, robot_uids, self.SUPPORTED_OBS_MODES, kwargs)  # named errors, before any work
         self.split = self.DEFAULT_SPLIT if split is None else split
@@ -114,6 +119,7 @@ class NavEnv(StateMixin, GoalFieldsMixin, HouseCameraMixin, BaseEnv):
             self.EPISODE_DISTANCE_RANGE if distance_range is None else tuple(distance_range),
             episodes_per_house, min_steps_per_house, self.goal_fields)
         self.image_size = image_size
+        self.gps_compass = bool(gps_compass)
         self.shader = check_shader(shader)
         self.agent_cfg = self.DEFAULT_AGENT_CONFIG if agent_config is None else agent_config
         self.slack_reward = self.SLACK_REWARD if slack_reward is None else float(slack_reward)
@@ -151,15 +157,16 @@ class NavEnv(StateMixin, GoalFieldsMixin, HouseCameraMixin, BaseEnv):
         return {}
 
     @classmethod
-    def observation_space_for(cls, image_size: int) -> gym.spaces.Dict:
+    def observation_space_for(cls, image_size: int, gps_compass: bool = False) -> gym.spaces.Dict:
         """The unbatched observation space at ``image_size``, known without building the env."""
         rgb = gym.spaces.Box(0, 255, (image_size, image_size, 3), np.uint8)
-        return gym.spaces.Dict({"rgb": rgb, **cls.goal_space(image_size)})
+        gps = {"gps_compass": gym.spaces.Box(-np.inf, np.inf, (3,), np.float32)} if gps_compass else {}
+        return gym.spaces.Dict({"rgb": rgb, **cls.goal_space(image_size), **gps})
 
     @cached_property
     def single_observation_space(self) -> gym.spaces.Dict:
         """The declared space (:meth:`observation_space_for`), not one inferred from a sample."""
-        return self.observation_space_for(self.image_size)
+        return self.observation_space_for(self.image_size, self.gps_compass)
 
     @property
     def fixed_episodes(self) -> list[Episode] | None:
@@ -181,9 +188,12 @@ class NavEnv(StateMixin, GoalFieldsMixin, HouseCameraMixin, BaseEnv):
         self.goal_field_batch = GoalFieldBatch(self.goal_fields, self.grid_batch)
         self.start_distance = torch.ones(n, device=self.device)
         self.prev_distance = torch.zeros(n, device=self.device)
+        self.start_pose = torch.zeros(n, 3, device=self.device)
+        """(N, 3) the episode's start position and heading (``gps_compass`` is relative to it)."""
         self.current_episodes = [None] * n
-        tiles = int(np.ceil(max(h, w) * self.HOUSE_CONFIG.grid_resolution / metrics.TILE_SIZE)) + 2
-        self.visited = torch.zeros(n, tiles, tiles, dtype=torch.bool, device=self.device)
+        self.coverage = Coverage(HouseMaps(self.houses, self.grids, self.HOUSE_CONFIG.grid_resolution, list(CATEGORIES),
+                                           self.device), self.agent_cfg.hfov, self.agent_cfg.forward_step)
+        """The episodes' coverage so far (:mod:`crl_bench.envs.coverage`)."""
         self.trajectories: list[list[tuple[float, float]]] = [[] for _ in range(n)]
         """Per env, the positions of the episode so far (the video frame's path)."""
 
@@ -237,7 +247,8 @@ class NavEnv(StateMixin, GoalFieldsMixin, HouseCameraMixin, BaseEnv):
         a.position[t] = torch.tensor([e.start_position for e in eps], device=dev, dtype=torch.float32)
         a.heading[t] = torch.tensor([e.start_heading for e in eps], device=dev, dtype=torch.float32)
         a.pitch[t], a.path_length[t], a.called_stop[t], a.last_collision[t] = 0.0, 0.0, False, False
-        self.visited[t] = False
+        self.start_pose[t] = torch.cat([a.position[t], a.heading[t, None]], dim=1)
+        self.coverage.reset(t)
         for i, ep in zip(idx, eps):
             self.current_episodes[i] = ep
             self.trajectories[i] = []
@@ -261,14 +272,15 @@ class NavEnv(StateMixin, GoalFieldsMixin, HouseCameraMixin, BaseEnv):
     def _step_action(self, action):
         self.schedule.count_step()
         a = check_actions(action, self.num_envs, self.device)
+        prev = self.agent_pos
         step_agents(self.agent_state, a, self.agent_cfg, self.grid_batch, self.stop_ends_episode)
-        self._after_move()
+        self._after_move(prev)
         return a
 
-    def _after_move(self) -> None:
-        """Mark the agents' tiles visited, extend the paths, move the camera."""
-        tiles = metrics.tile_index(self.agent_pos).clamp(0, self.visited.shape[1] - 1)
-        self.visited[torch.arange(self.num_envs, device=self.device), tiles[:, 1], tiles[:, 0]] = True
+    def _after_move(self, prev: torch.Tensor | None = None) -> None:
+        """Count the move from ``prev`` (default: no move) in the coverage, extend the paths, move
+        the camera."""
+        self.coverage.update(self.agent_pos if prev is None else prev, self.agent_pos, self.agent_heading)
         if self.render_mode is not None:  # the paths are only drawn (render()); skip the host copy otherwise
             for i, p in enumerate(self.agent_pos.tolist()):
                 self.trajectories[i].append((p[0], p[1]))
@@ -277,7 +289,16 @@ class NavEnv(StateMixin, GoalFieldsMixin, HouseCameraMixin, BaseEnv):
     def get_obs(self, info: dict | None = None, unflattened: bool = False):
         obs = {"rgb": self.render_rgb()}
         obs.update(self._task_obs())
+        if self.gps_compass:
+            obs["gps_compass"] = self._gps_compass()
         return obs
+
+    def _gps_compass(self) -> torch.Tensor:
+        """(N, 3): position relative to the start in the start's frame, and the relative heading."""
+        d = self.agent_pos - self.start_pose[:, :2]
+        c, s = torch.cos(self.start_pose[:, 2]), torch.sin(self.start_pose[:, 2])
+        rel = torch.remainder(self.agent_heading - self.start_pose[:, 2] + np.pi, 2 * np.pi) - np.pi
+        return torch.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1], rel], dim=-1)
 
     def _task_obs(self) -> dict:
         """Task hook: goal observations."""
@@ -287,8 +308,8 @@ class NavEnv(StateMixin, GoalFieldsMixin, HouseCameraMixin, BaseEnv):
         return {}
 
     def evaluate(self) -> dict:
-        lim = np.deg2rad(self.agent_cfg.max_tilt) - 1e-4
-        info = {"tiles_visited": self.visited.flatten(1).sum(dim=1),
+        lim = math.inf if self.agent_cfg.max_tilt is None else np.deg2rad(self.agent_cfg.max_tilt) - 1e-4
+        info = {**self.coverage.metrics(),
                 "blocked": self.last_collision.clone(),  # the last MOVE_FORWARD hit a wall or object
                 "pitch_at_limit": self.agent_pitch.abs() >= lim}
         if not self.HAS_GOAL:

@@ -36,9 +36,13 @@ def _goal_map(env, i: int) -> np.ndarray:
 
 def _caption(env, info: dict, i: int) -> str:
     parts = [f"{env.TASK_NAME}", f"step {int(env.elapsed_steps[i]) if hasattr(env, 'elapsed_steps') else 0}"]
-    for k in ("distance_to_goal", "success", "spl", "softspl", "ndtw", "tiles_visited"):
+    for k in ("distance_to_goal", "success", "spl", "softspl", "ndtw"):
         if k in info:
-            parts.append(f"{k} {float(info[k][i]):.2f}" if k != "tiles_visited" else f"tiles {int(info[k][i])}")
+            parts.append(f"{k} {float(info[k][i]):.2f}")
+    if "endpoint_tiles" in info:
+        parts.append(f"tiles {int(info['endpoint_tiles'][i])}  swept {int(info['swept_cells_1m'][i])} m2  "
+                     f"seen {float(info['seen_area'][i]):.1f} m2 ({100 * float(info['seen_share'][i]):.0f}%)  "
+                     f"rooms {int(info['rooms_entered'][i])}")
     return "  ".join(parts)
 
 

@@ -3,7 +3,7 @@
 ManiSkill's default state is the physics state of actors and articulations; a crl-bench agent is
 kinematic and its episode counters live outside the simulator, so the state here is what a step
 reads and writes: the agent (pose, path length, STOP, the last collision), ManiSkill's step counter
-(its time limit), the tiles visited, the
+(its time limit), the episode's coverage masks (:data:`crl_bench.envs.coverage.STATE_KEYS`), the
 start and previous goal distances, the house and the fixed episode played (``house_index``;
 ``episode_index``, -1 for a random episode) and the task's goal tensors (``TASK_STATE``). After
 ``set_state_dict(get_state_dict())`` the next step is identical.
@@ -23,11 +23,14 @@ import dataclasses
 
 import torch
 
+from crl_bench.envs.coverage import STATE_KEYS as COVERAGE_KEYS
 from crl_bench.envs.episodes import Episode
 
 AGENT_KEYS = ("position", "heading", "pitch", "path_length", "called_stop", "last_collision")
 """Fields of :class:`crl_bench.embodiment.AgentState` in the state."""
-EPISODE_KEYS = ("elapsed_steps", "visited", "start_distance", "prev_distance", "house_index", "episode_index")
+EPISODE_KEYS = ("elapsed_steps", *COVERAGE_KEYS, "start_distance", "prev_distance", "start_pose", "house_index",
+                "episode_index")
+"""The episode's counters in the state (the coverage masks are the env's ``coverage``'s)."""
 
 
 class StateMixin:
@@ -75,8 +78,10 @@ class StateMixin:
     def get_state_dict(self) -> dict[str, torch.Tensor]:
         """The env state: a dict of (N, ...) tensors (module doc)."""
         state = {k: getattr(self.agent_state, k).clone() for k in AGENT_KEYS}
-        state.update(elapsed_steps=self._elapsed_steps.clone(), visited=self.visited.clone(),
+        state.update(elapsed_steps=self._elapsed_steps.clone(),
+                     **{k: getattr(self.coverage, k).clone() for k in COVERAGE_KEYS},
                      start_distance=self.start_distance.clone(), prev_distance=self.prev_distance.clone(),
+                     start_pose=self.start_pose.clone(),
                      house_index=torch.tensor(self.loaded_houses, device=self.device),
                      episode_index=self._episode_indices())
         state.update({k: getattr(self, k).clone() for k in self.TASK_STATE})
@@ -101,7 +106,7 @@ class StateMixin:
         for k, v in state.items():
             if k in ("episode_index", "house_index"):
                 continue
-            owner = self.agent_state if k in AGENT_KEYS else self
+            owner = self.agent_state if k in AGENT_KEYS else self.coverage if k in COVERAGE_KEYS else self
             k = "_elapsed_steps" if k == "elapsed_steps" else k  # ManiSkill's step counter (its time limit)
             target = getattr(owner, k)
             value = torch.as_tensor(v, device=self.device).to(target.dtype).reshape(len(idx), *target.shape[1:])

@@ -13,7 +13,7 @@ gymnasium way (a ``_key`` mask beside each entry that only some envs have) with 
     info["final_info"]           # dict of (N,): the task info of that last step (``_final_info`` mask)
     info["episode"]              # dict of (N,) float32, valid where ``info["_episode"]``: return,
                                  # episode_len, and the task's metrics (success, spl, softspl,
-                                 # distance_to_goal, tiles_visited: those the task has)
+                                 # distance_to_goal, the coverage: those the task has)
     info["elapsed_steps"], ...   # the current (post-reset) per-env info of the task
     info["done_mask"]            # the same mask as ``_final_obs`` (kept for readability)
 

@@ -151,7 +151,8 @@ def declared_spaces(env_id: str, env_kwargs: dict) -> tuple[gym.spaces.Dict, gym
 
     cls = task_class(env_id)
     size = env_kwargs.get("image_size", inspect.signature(NavEnv.__init__).parameters["image_size"].default)
-    return cls.observation_space_for(size), gym.spaces.Discrete(len(ACTION_NAMES))
+    return cls.observation_space_for(size, bool(env_kwargs.get("gps_compass", False))), \
+        gym.spaces.Discrete(len(ACTION_NAMES))
 
 
 def _exit_text(code: int | None) -> str:

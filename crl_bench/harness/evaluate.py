@@ -26,7 +26,8 @@ from crl_bench.registry import task_id, task_info
 METRIC_KEYS = GOAL_METRICS
 """The metrics of the goal tasks (habitat's measures), in table order."""
 COVERAGE_KEYS = COVERAGE_METRICS
-"""The metric of the exploration task: distinct 0.1 m floor tiles visited in the episode."""
+"""The coverage metrics every task reports (:mod:`crl_bench.envs.coverage`): the exploration
+task's metrics, and in every episode record."""
 INSTRUCTION_KEYS = tuple(m for m in INSTRUCTION_METRICS if m not in METRIC_KEYS + ("path_length",))
 """The metrics instruction following adds to the goal tasks' (nDTW, SDTW, oracle success)."""
 
@@ -87,13 +88,22 @@ class EpisodeRecord:
     spl: float | None
     softspl: float | None
     distance_to_goal: float | None
-    tiles_visited: float
     steps: int
     path_length: float | None = None
     """The path length the env summed for SPL (float32 step lengths), so SPL recomputes exactly."""
     ndtw: float | None = None
     sdtw: float | None = None
     oracle_success: float | None = None
+    endpoint_tiles: float | None = None
+    """The episode's coverage (:data:`COVERAGE_KEYS`, :mod:`crl_bench.envs.coverage`)."""
+    swept_cells_1m: float | None = None
+    swept_cells_0p5m: float | None = None
+    swept_share_1m: float | None = None
+    seen_area: float | None = None
+    seen_share: float | None = None
+    rooms_entered: float | None = None
+    rooms_share: float | None = None
+    categories_seen: float | None = None
 
 
 def _unbatch(obs: dict) -> dict:
@@ -155,8 +165,8 @@ def _run_episodes(env: gym.Env, agent: Agent, episode_indices: list, seed: int, 
             task=base.TASK_NAME, split=base.split, episode_id=ep.episode_id, seed=seed,
             start_geodesic_distance=float(base.start_distance[0]),
             positions=positions, actions=actions,
-            **{m: (float(info[m][0]) if m in info else None) for m in METRIC_KEYS + INSTRUCTION_KEYS},
-            tiles_visited=float(info["tiles_visited"][0]), steps=len(actions),
+            **{m: (float(info[m][0]) if m in info else None) for m in METRIC_KEYS + INSTRUCTION_KEYS + COVERAGE_KEYS},
+            steps=len(actions),
             path_length=float(info["path_length"][0]) if "path_length" in info else None))
     return records
 

@@ -30,7 +30,9 @@ from crl_bench.plots import save_figure  # noqa: E402
 from crl_bench.probes.cells import PROBE_TASK  # noqa: E402
 
 COLUMN_NAMES = {"spl": "SPL", "softspl": "SoftSPL", "success": "Success", "distance_to_goal": "DistanceToGoal",
-                "tiles_visited": "Coverage"}
+                "endpoint_tiles": "Tiles", "swept_cells_1m": "Swept1m", "swept_cells_0p5m": "Swept0.5m",
+                "swept_share_1m": "Swept1mShare", "seen_area": "SeenArea", "seen_share": "SeenShare",
+                "rooms_entered": "Rooms", "rooms_share": "RoomsShare", "categories_seen": "Categories"}
 REFERENCE = "scratch"
 """The preferred reference row of the gap table (random-init does not exist downstream)."""
 
@@ -199,10 +201,12 @@ def markdown_table(cells: list[dict], gaps: dict | None = None) -> str:
         lines.append("| " + " | ".join(row) + " |")
     seeds = sorted({_n_seeds(aggs[k]) for k in aggs})
     lines.append("")
-    coverage = any("tiles_visited" in metric_keys(t) for t in tasks)
+    coverage = any("endpoint_tiles" in metric_keys(t) for t in tasks)
     lines.append(f"Mean (standard error) over {', '.join(map(str, seeds))} seed(s) per cell; "
                  "DistanceToGoal in metres (lower is better)"
-                 + ("; Coverage in distinct 0.1 m tiles visited per episode." if coverage else "."))
+                 + ("; coverage per episode: Tiles, the CRL authors' distinct 0.1 m end-point tiles; Swept, "
+                    "floor cells the path crossed; SeenArea (m²) and SeenShare, navigable floor in view within "
+                    "3.2 m (crl_bench/envs/coverage.py)." if coverage else "."))
     extra = gap_table(cells, bootstrap_gaps(cells) if gaps is None else gaps)
     return "\n".join(lines + (["", extra] if extra else []))
 

@@ -113,9 +113,10 @@ def fit_steps(optimizer: torch.optim.Optimizer, loss_fn, steps: int, after_step=
     return sum(losses) / len(losses)
 
 
-def crl_reward(z1: torch.Tensor, z2: torch.Tensor) -> torch.Tensor:
-    """The CRL reward on given projections: ``1 - z1 . z2`` (projections are L2-normalised)."""
-    return 1.0 - (z1 * z2).sum(dim=-1)
+def crl_reward(z1: torch.Tensor, z2: torch.Tensor, offset: float = 1.0) -> torch.Tensor:
+    """The CRL reward on given projections: ``offset - z1 . z2`` (projections are L2-normalised;
+    the paper adds 1, the authors' code 1.2)."""
+    return offset - (z1 * z2).sum(dim=-1)
 
 
 class SimCLRLearner(nn.Module):
@@ -139,9 +140,13 @@ class SimCLRLearner(nn.Module):
         return self.head(self.encoder(v1)), self.head(self.encoder(v2))
 
     @torch.no_grad()
-    def view_dissimilarity(self, x: torch.Tensor) -> torch.Tensor:
-        """CRL's reward: 1 - sim(z1, z2) per image (the InfoNCE numerator only)."""
-        return crl_reward(*self.embed_views(x))
+    def view_dissimilarity(self, x: torch.Tensor, pairs: int = 1) -> torch.Tensor:
+        """CRL's reward per image: ``crl_reward_offset - sim(z1, z2)`` (the InfoNCE numerator only),
+        averaged over ``pairs`` independent pairs of augmented views."""
+        total = crl_reward(*self.embed_views(x), offset=self.cfg.crl_reward_offset)
+        for _ in range(pairs - 1):
+            total = total + crl_reward(*self.embed_views(x), offset=self.cfg.crl_reward_offset)
+        return total / pairs
 
     def loss(self, x: torch.Tensor) -> torch.Tensor:
         """InfoNCE over the batch."""

@@ -1,9 +1,16 @@
-"""``crl``: Curious Representation Learning (Du, Gan, Isola 2021).
+"""``crl``: Curious Representation Learning (Du, Gan, Isola 2021), and the two random explorers.
 
 The policy is rewarded by the contrastive loss its data causes, the numerator only:
-``r = 1 - sim(z1, z2)`` for two augmented views of the frame it reaches (the full InfoNCE would
-be maximised by standing still), normalised by the trainer by the running std of the discounted
-intrinsic return. The SimCLR model is trained on the rollout after each PPO update.
+``r = c - sim(z1, z2)`` for two augmented views of the frame it reaches (the full InfoNCE would
+be maximised by standing still; ``c = crl_reward_offset``, 1 in the paper), averaged over
+``crl_reward_pairs`` pairs of views (1: the paper's one pair), then normalised by the trainer
+(``reward_norm_stat``). The SimCLR model is trained on the rollout after each PPO update.
+
+``random`` and ``random-stop`` train the same SimCLR model on the frames of a random agent: the
+walker never calls STOP (so its episodes keep their length, the fair comparison of exploration),
+while ``random-stop`` is the CRL authors' random agent, uniform over all six actions with STOP
+ending its episode (their ``habitat_baselines/rl/ppo/ppo_trainer.py`` with ``RL.PPO.random``:
+``self.envs.action_spaces[0].sample()``), whose episodes last a few steps.
 """
 
 from __future__ import annotations
@@ -24,7 +31,7 @@ class CRL(Method):
 
     def intrinsic_reward(self, frames, dones):
         self.simclr.eval()
-        return self.simclr.view_dissimilarity(to_float_chw(frames.to(self.device)))
+        return self.simclr.view_dissimilarity(to_float_chw(frames.to(self.device)), pairs=self.cfg.crl_reward_pairs)
 
     def update(self, frames, dones):
         return {"contrastive_loss": self.simclr.fit(self, frames)}
@@ -40,7 +47,17 @@ class CRL(Method):
 
 
 class RandomExploration(CRL):
-    """Uniformly random actions; SimCLR on the collected frames (CRL's model, never asked for a reward)."""
+    """Uniformly random actions but STOP; SimCLR on the collected frames (CRL's model, never asked
+    for a reward). A walker: its episodes last the step limit, as a learnt explorer's."""
 
     name = "random"
     uses_policy = False
+    random_stops = False
+    """Whether the random actions include STOP (which ends an exploration episode)."""
+
+
+class RandomStopExploration(RandomExploration):
+    """The CRL authors' random agent: uniform over all six actions, STOP ending its episode (module doc)."""
+
+    name = "random-stop"
+    random_stops = True

@@ -5,6 +5,7 @@ Architecture (as habitat-baselines' ``PointNavResNetNet``, with our goal sensors
     rgb (N, H, W, 3) uint8 --/255, channels first--> encoder --> Linear + ReLU (visual fc, 512)
     imagegoal (N, H, W, 3) --> the SAME encoder (shared weights) --> its own Linear + ReLU (512)
     pointgoal (rho, phi)   --> (rho, cos phi, sin phi) --> Linear (32)
+    gps_compass (x, y, th) --> (x, y, cos th, sin th) --> Linear (32)
     objectgoal (N, 1)      --> Embedding(num_categories, 32)
     previous action        --> Embedding(num_actions + 1, 32); index ``num_actions`` = "none"
     concat --> 1-layer LSTM(hidden_size) --> actor Linear(num_actions) (Categorical)
@@ -37,8 +38,9 @@ from torch.distributions import Categorical
 
 __all__ = ["ActorCritic", "run_rnn_over_episodes", "GOAL_KEYS", "FEATURES_KEY", "IMAGEGOAL_FEATURES_KEY", "State"]
 
-#: The goal sensors the policy understands (``None`` = no goal, e.g. exploration).
-GOAL_KEYS = ("pointgoal_with_gps_compass", "objectgoal", "imagegoal")
+#: The goal sensors the policy understands (``None`` = no goal, e.g. exploration; ``gps_compass``:
+#: the explorer's own position and heading relative to its start, no goal).
+GOAL_KEYS = ("pointgoal_with_gps_compass", "objectgoal", "imagegoal", "gps_compass")
 #: Observation key of precomputed encoder features of ``rgb`` (``(B, encoder.feature_dim)``).
 FEATURES_KEY = "_features"
 #: Observation key of precomputed encoder features of ``imagegoal``.
@@ -133,6 +135,9 @@ class ActorCritic(nn.Module):
         elif goal == "pointgoal_with_gps_compass":
             self.goal_embed = nn.Linear(3, embed_size)
             in_dim += embed_size
+        elif goal == "gps_compass":
+            self.goal_embed = nn.Linear(4, embed_size)
+            in_dim += embed_size
         elif goal == "objectgoal":
             self.goal_embed = nn.Embedding(self.num_categories, embed_size)
             in_dim += embed_size
@@ -217,6 +222,9 @@ class ActorCritic(nn.Module):
             g = obs[self.goal].float().reshape(-1, 2)
             rho, phi = g[:, 0], g[:, 1]
             parts.append(self.goal_embed(torch.stack([rho, torch.cos(phi), torch.sin(phi)], dim=-1)))
+        elif self.goal == "gps_compass":
+            g = obs[self.goal].float().reshape(-1, 3)
+            parts.append(self.goal_embed(torch.stack([g[:, 0], g[:, 1], torch.cos(g[:, 2]), torch.sin(g[:, 2])], -1)))
         elif self.goal == "objectgoal":
             cat = obs[self.goal].long().reshape(-1)
             if cat.numel() and (int(cat.min()) < 0 or int(cat.max()) >= self.num_categories):

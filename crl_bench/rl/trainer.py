@@ -219,7 +219,7 @@ class PPOTrainer(TrainerCheckpoints):
         if self._bar is not None:
             self._bar.update(1)
             self._bar.set_postfix({k: f"{row[k]:.3g}" for k in ("fps", "reward", "contrastive_loss",
-                                                             "episode_tiles_visited", "episode_softspl")
+                                                             "episode_endpoint_tiles", "episode_softspl")
                              if k in row and row[k] == row[k]})
 
     # ------------------------------------------------------------------ rollout
@@ -343,9 +343,11 @@ class PPOTrainer(TrainerCheckpoints):
     def _random_actions(self) -> torch.Tensor:
         """Uniform random actions (N,); without STOP where STOP would end an exploration episode
         (``cfg.stop_ends_episode``), so a random walker's episodes keep their full length and its
-        tiles per episode compare with a learnt policy's at equal length."""
+        coverage per episode compares with a learnt policy's at equal length, unless the method's
+        random agent stops (``random-stop``: the CRL authors' protocol, all six actions)."""
         explore = not task_info(self.envs.task).has_goal
-        low = 1 if explore and getattr(self.cfg, "stop_ends_episode", False) else 0
+        stops = bool(getattr(self.method, "random_stops", False))
+        low = 1 if explore and getattr(self.cfg, "stop_ends_episode", False) and not stops else 0
         return torch.randint(low, self.envs.single_action_space.n, (self.num_envs,), generator=self.generator)
 
     def _render_seconds(self) -> float:

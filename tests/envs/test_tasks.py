@@ -38,7 +38,7 @@ def test_api(task):
     for _ in range(3):
         obs, reward, term, trunc, info = env.step(MOVE_FORWARD)
     assert reward.shape == (1,) and term.shape == (1,) and trunc.shape == (1,)
-    assert "tiles_visited" in info
+    assert "endpoint_tiles" in info
     if task in GOAL_TASKS:
         for key in ("success", "spl", "softspl", "distance_to_goal"):
             assert key in info and info[key].shape == (1,)
@@ -134,8 +134,8 @@ def test_explore_counts_tiles():
     for _ in range(20):
         _, _, _, _, info = env.step(MOVE_FORWARD)
     base = env.unwrapped
-    assert 1 <= int(info["tiles_visited"][0]) <= 21
-    assert int(info["tiles_visited"][0]) == int(base.visited[0].sum())
+    assert 1 <= int(info["endpoint_tiles"][0]) <= 21
+    assert int(info["endpoint_tiles"][0]) == int(base.coverage.visited[0].sum())
 
 
 def test_bad_input_errors():
@@ -183,7 +183,7 @@ def test_explore_coverage_reward_counts_new_tiles():
         last = info
     # float32 rewards of 0.1 x new tiles, summed in float64: one rounding a step at the total's scale
     tol = elementwise_atol(18, max(total, 1.0))
-    assert total == pytest.approx(0.1 * (float(last["tiles_visited"][0]) - 1), abs=tol)
+    assert total == pytest.approx(0.1 * (float(last["endpoint_tiles"][0]) - 1), abs=tol)
     assert total > 0
 
 

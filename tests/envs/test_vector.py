@@ -19,6 +19,7 @@ from tolerance import elementwise_atol
 
 from crl_bench.embodiment import MOVE_FORWARD, STOP
 from crl_bench.envs.vector import BatchedEnv, make_vector_env
+from crl_bench.metrics import COVERAGE_METRICS
 
 
 # ---------------------------------------------------------------------------- fake env
@@ -49,7 +50,7 @@ class FakeNav(gym.Env):
 
     def _info(self):
         return {"elapsed_steps": self.elapsed_steps.clone(), "success": self.stopped.clone(),
-                "spl": self.stopped.float() * 0.5, "tiles_visited": self.elapsed_steps.long() + 1}
+                "spl": self.stopped.float() * 0.5, "endpoint_tiles": self.elapsed_steps.long() + 1}
 
     def reset(self, seed=None, options=None):
         idx = torch.as_tensor((options or {}).get("env_idx", torch.arange(self.num_envs))).long()
@@ -86,7 +87,7 @@ def test_conversion_with_fake_env(kind):
         done = info["done_mask"]
         assert torch.equal(done, term | trunc)
         ep = info["episode"]
-        assert set(ep) == {"success", "spl", "tiles_visited", "episode_len", "return"}
+        assert set(ep) == {"success", "spl", "endpoint_tiles", "episode_len", "return"}
         for i in torch.nonzero(done).flatten().tolist():
             assert info["final_obs"]["goal"][i, 1] == (2 if i == 0 else 4)  # the last step of the episode
             assert obs["goal"][i, 1] == 0 and info["elapsed_steps"][i] == 0  # already the next episode
@@ -95,7 +96,7 @@ def test_conversion_with_fake_env(kind):
         if t == 2:
             assert done.tolist() == [True, False, False] and term[0] and not trunc[0]
             assert ep["success"][0] == 1 and ep["spl"][0] == 0.5 and ep["episode_len"][0] == 2 and ep["return"][0] == 1
-            assert ep["tiles_visited"][0] == 3
+            assert ep["endpoint_tiles"][0] == 3
         if t == 4:
             assert done.tolist() == [False, True, True] and trunc[1:].all() and not term.any()
             assert ep["success"][1:].tolist() == [0, 0] and ep["episode_len"][1:].tolist() == [4, 4]
@@ -173,10 +174,10 @@ def test_processes_truncate_and_autoreset(explore2):
         if t % 10 == 0:
             ep = info["episode"]
             assert "success" not in ep and ep["episode_len"].tolist() == [10, 10]
-            assert (ep["tiles_visited"] >= 1).all()
+            assert (ep["endpoint_tiles"] >= 1).all()
             # explore's dense reward is coverage: 0.1 per tile after the start tile
             # float32 sum of 10 rewards of 0.1 x new tiles: one rounding a step at the return's scale
-            assert torch.allclose(ep["return"].float(), 0.1 * (ep["tiles_visited"].float() - 1), rtol=0,
+            assert torch.allclose(ep["return"].float(), 0.1 * (ep["endpoint_tiles"].float() - 1), rtol=0,
                                   atol=elementwise_atol(2 * 10, max(float(ep["return"].abs().max()), 1.0)))
             assert info["final_obs"]["rgb"].shape == (2, 64, 64, 3)
             assert not torch.equal(info["final_obs"]["rgb"], obs["rgb"])
@@ -195,7 +196,7 @@ def test_in_process_stop_terminates(pointnav1):
     obs, reward, term, trunc, info = pointnav1.step(torch.tensor([STOP]))
     assert term.tolist() == [True] and trunc.tolist() == [False] and info["done_mask"].tolist() == [True]
     ep = info["episode"]
-    assert set(ep) == {"success", "spl", "softspl", "distance_to_goal", "tiles_visited", "episode_len", "return"}
+    assert set(ep) == {"success", "spl", "softspl", "distance_to_goal", *COVERAGE_METRICS, "episode_len", "return"}
     assert ep["success"][0] == 0 and ep["spl"][0] == 0 and ep["episode_len"][0] == 1 and ep["distance_to_goal"][0] > 0
     # exact: STOP left the agent where it started, so the same computation on the same state
     assert torch.equal(info["final_obs"]["pointgoal_with_gps_compass"], first["pointgoal_with_gps_compass"])
@@ -239,7 +240,8 @@ def test_house_rotation_of_the_gpu_path_runs_on_the_cpu_backend():
             rotated = step % 4 == 0
             assert bool(info["done_mask"][0]) == rotated and bool(trunc[0]) == rotated and not bool(term[0])
             if rotated:
-                assert float(info["episode"]["episode_len"][0]) == 4 and float(info["episode"]["tiles_visited"][0]) >= 1
+                ep = info["episode"]
+                assert float(ep["episode_len"][0]) == 4 and float(ep["endpoint_tiles"][0]) >= 1
                 houses.append(list(base.loaded_houses))
         assert len(houses) == 3 and houses[0] != houses[1] != houses[2]  # new houses at every rotation
     finally:

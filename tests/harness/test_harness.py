@@ -146,8 +146,8 @@ def test_explore_run_reports_coverage(tmp_path):
     assert "explore Coverage" in header and "SPL" not in header
     cell_dir = tmp_path / "cells" / "random" / "explore" / "seed0"
     cell = json.loads((cell_dir / "cell.json").read_text())
-    assert cell["tiles_visited"] >= 1 and "spl" not in cell
+    assert cell["endpoint_tiles"] >= 1 and "spl" not in cell
     records = [json.loads(line) for line in open(cell_dir / "episodes.jsonl")]
     for r in records:  # a 30-step episode visits at most 1 + 30 * 3 tiles (0.25 m steps, 0.1 m tiles)
-        assert 1 <= r["tiles_visited"] <= 1 + 3 * r["steps"] and r["spl"] is None
+        assert 1 <= r["endpoint_tiles"] <= 1 + 3 * r["steps"] and r["spl"] is None
     assert "random" in markdown_table(find_cells([tmp_path / "cells"]))

@@ -51,6 +51,38 @@ def test_smoke_run_writes_a_loadable_encoder(name, tmp_path, imagenet_weights):
         assert all(float(r["fps"]) > 0 for r in rows)
 
 
+def _episode_lengths(run_dir) -> list[float]:
+    rows = list(csv.DictReader(open(run_dir / "metrics.csv")))
+    return [float(r["episode_length"]) for r in rows if r.get("episode_length")]
+
+
+def test_the_two_random_protocols(tmp_path):
+    """``random`` walks the whole episode (no STOP); ``random-stop``, the CRL authors' random agent,
+    draws STOP one step in six, which ends its episode."""
+    walker = get_profile("smoke", method="random", total_frames=128, diagnostics=True)
+    run_pretraining(walker, tmp_path / "walk", progress=False)
+    run_pretraining(walker.replace(method="random-stop"), tmp_path / "stop", progress=False)
+    assert set(_episode_lengths(tmp_path / "walk")) == {float(walker.max_episode_steps)}
+    stop = _episode_lengths(tmp_path / "stop")
+    assert sum(stop) / len(stop) < walker.max_episode_steps / 2  # ~6 steps on average (1 / P(STOP))
+    share = {d: [float(r["act_STOP"]) for r in csv.DictReader(open(tmp_path / d / "metrics.csv"))]
+             for d in ("walk", "stop")}
+    assert set(share["walk"]) == {0.0} and 0.05 < sum(share["stop"]) / len(share["stop"]) < 0.35
+
+
+def test_crl_reward_pairs_average_the_augmentation_noise():
+    cfg = get_profile("smoke", method="crl")
+    model = method_class("crl")(cfg, torch.device("cpu")).simclr.eval()
+    x = torch.rand(64, 3, 64, 64, generator=torch.Generator().manual_seed(0))
+    one = torch.stack([model.view_dissimilarity(x) for _ in range(6)])
+    eight = torch.stack([model.view_dissimilarity(x, pairs=8) for _ in range(6)])
+    # the spread over draws of a frame's reward shrinks ~sqrt(8) x; the mean stays
+    assert float(eight.std(0).mean()) < 0.6 * float(one.std(0).mean())
+    assert abs(float(eight.mean()) - float(one.mean())) < 3 * float(one.std(0).mean()) / 6 ** 0.5
+    with pytest.raises(ValueError, match="crl_reward_pairs"):
+        cfg.replace(crl_reward_pairs=0)
+
+
 def test_unknown_method_names_choices():
     with pytest.raises(ValueError, match="valid methods: crl, random"):
         method_class("curiosity")

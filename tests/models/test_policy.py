@@ -29,6 +29,8 @@ def _obs(goal, n, seed=1, lead=()) -> dict[str, torch.Tensor]:
         obs[goal] = torch.randint(0, 17, (*shape, 1), generator=g)
     elif goal == "imagegoal":
         obs[goal] = torch.randint(0, 256, (*shape, SIZE, SIZE, 3), generator=g, dtype=torch.uint8)
+    elif goal == "gps_compass":
+        obs[goal] = torch.rand((*shape, 3), generator=g) * 6.28 - 3.14
     return obs
 
 

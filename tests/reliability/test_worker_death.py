@@ -117,11 +117,11 @@ class _Counter(gym.Env):
 
     def reset(self, *, seed=None, options=None):
         self.t = 100 if seed is not None and seed >= 99 else 0  # the pool seeds env i with 99 + i
-        return self._obs(), {"tiles_visited": self.t + 1}
+        return self._obs(), {"endpoint_tiles": self.t + 1}
 
     def step(self, action):
         self.t += 1
-        return self._obs(), 0.5, False, False, {"tiles_visited": self.t + 1}
+        return self._obs(), 0.5, False, False, {"endpoint_tiles": self.t + 1}
 
     def steps(self):
         return self.t
@@ -167,7 +167,7 @@ def test_the_restart_step_truncates_every_episode_in_flight_with_its_last_observ
     assert trunc.all() and not term.any() and (reward == 0).all() and info["workers_restarted"].all()
     assert torch.equal(info["final_obs"]["rgb"], last["rgb"]) and (obs["rgb"] == 100).all()  # the fresh reset
     assert info["episode"]["episode_len"].tolist() == [2, 2]  # the steps played, not the restart step
-    assert torch.equal(info["final_info"]["tiles_visited"], last_info["tiles_visited"])
+    assert torch.equal(info["final_info"]["endpoint_tiles"], last_info["endpoint_tiles"])
     assert env.worker_restarts == 0  # a stand-in counts nothing
 
     # a restart noticed by a call: the fresh workers answer it, the next step reports it and plays nothing
