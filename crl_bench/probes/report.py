@@ -32,7 +32,8 @@ FLOOR = "random-init"
 TASK_ORDER = ("room_type", "objects", "free_space", "same_place", "images")
 COLUMNS = {  # task -> (metric, header)
     "room_type": [("balanced_accuracy", "room type bal. acc."), ("top1", "room type top-1"),
-                  ("top5", "room type top-5"), ("knn_accuracy", "room type k-NN acc.")],
+                  ("top5", "room type top-5"), ("knn_accuracy", "room type k-NN acc."),
+                  ("balanced_accuracy_objects_in_view", "room type bal. acc., objects in view")],
     "objects": [("map", "objects mAP"), ("knn_map", "objects k-NN mAP")],
     "free_space": [("balanced_accuracy", "free space bal. acc."),
                    ("knn_balanced_accuracy", "free space k-NN bal. acc.")],

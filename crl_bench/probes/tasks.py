@@ -3,7 +3,9 @@
 Tasks (primary metric first, the one the report's confidence intervals are about):
 
 * ``room_type`` - 7-way room type of the camera's room (``room`` set): balanced accuracy, top-1,
-  top-5, k-NN accuracy and balanced accuracy;
+  top-5, k-NN accuracy and balanced accuracy, and the balanced accuracy on the test frames with an
+  object in view (``balanced_accuracy_objects_in_view``; many room frames are a bare wall, which no
+  encoder could place; ``share_objects_in_view`` says how many are not);
 * ``objects`` - which of 17 categories are visible (``room`` set, multi-label): mAP over the
   categories with positives and negatives in the test part, k-NN mAP;
 * ``free_space`` - free distance ahead in 5 bins (``free`` set): balanced accuracy, top-1, k-NN
@@ -68,7 +70,7 @@ def _parts(a: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray
 
 
 def _classify(feats, y, parts, n_classes: int, cfg: LinearProbeConfig, top5: bool = True,
-              groups: np.ndarray | None = None) -> TaskResult:
+              groups: np.ndarray | None = None, subset: np.ndarray | None = None) -> TaskResult:
     fit, stop, test = parts
     scores, info = fit_linear(feats[fit], y[fit], feats[stop], y[stop], feats[test], n_classes, cfg=cfg)
     bank = np.concatenate([fit, stop])
@@ -80,6 +82,11 @@ def _classify(feats, y, parts, n_classes: int, cfg: LinearProbeConfig, top5: boo
         m["top5"] = M.top_k_accuracy(scores, yt, 5)
     m["knn_accuracy"] = float((kpred == yt).mean())
     m["knn_balanced_accuracy"] = M.balanced_accuracy(kpred, yt)
+    if subset is not None:  # the same probe, scored on the test items of a subset (``subset``: a mask of all items)
+        keep = subset[test]
+        bal = M.balanced_accuracy(pred[keep], yt[keep]) if keep.any() else float("nan")
+        m["balanced_accuracy_objects_in_view"] = bal
+        m["share_objects_in_view"] = float(keep.mean())
     return TaskResult(m, "class", pred, yt, info, None if groups is None else groups[test])
 
 
@@ -133,7 +140,7 @@ def probe_all(encoder, sets: dict[str, dict[str, np.ndarray]], folder=None,
     t1 = time.perf_counter()
     room, free, place = sets["room"], sets["free"], sets["place"]
     out = {"room_type": _classify(feats["room"], room["room_type"].astype(np.int64), _parts(room),
-                                  len(L.ROOM_TYPES), cfg, groups=room["house"]),
+                                  len(L.ROOM_TYPES), cfg, groups=room["house"], subset=room["objects"].any(1)),
            "objects": _objects(feats["room"], room, _parts(room), cfg),
            "free_space": _classify(feats["free"], free["free_bin"].astype(np.int64), _parts(free),
                                    len(L.FREE_SPACE_NAMES), cfg, top5=False, groups=free["house"])}
