@@ -13,7 +13,7 @@ demo: setup
 # holds on one CPU only fails here too (tests/tolerance.py). ~2 minutes on 2 cores.
 NUMERIC_TESTS = tests/models tests/rl/test_ppo_math.py tests/rl/test_reward_scaler.py tests/rl/test_rollout_rewards.py \
 	tests/il/test_il_seq2seq.py tests/il/test_il_trainer.py tests/il/test_il_walks.py tests/test_augment.py \
-	tests/test_lpips.py tests/test_metrics.py tests/probes/test_linear.py tests/methods/test_methods.py tests/test_tolerance.py
+	tests/test_lpips.py tests/test_metrics.py tests/probes/test_linear.py tests/methods/test_methods.py tests/methods/test_simclr.py tests/test_tolerance.py
 RESTRICTED_CPU = ONEDNN_MAX_CPU_ISA=AVX2 ATEN_CPU_CAPABILITY=default MKL_ENABLE_INSTRUCTIONS=AVX2 \
 	NPY_DISABLE_CPU_FEATURES="X86_V4 AVX512_ICL AVX512_SPR" OMP_NUM_THREADS=1
 

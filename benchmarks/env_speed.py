@@ -165,7 +165,7 @@ t0 = time.perf_counter()
 import torch
 torch.set_num_threads({threads})
 import gymnasium as gym
-import crl_bench.envs
+import crl_bench.tasks  # noqa: F401  (registers the tasks)
 t1 = time.perf_counter()
 env = gym.make({task_id!r}, split={split!r}, house_indices=[{index}], image_size={size}, shader={shader!r})
 t2 = time.perf_counter()

@@ -140,7 +140,7 @@ class EnvLoop:
         import gymnasium as gym
         import numpy as np
 
-        import crl_bench.envs  # noqa: F401  (registers the tasks)
+        import crl_bench.tasks  # noqa: F401  (registers the tasks)
 
         t0 = time.perf_counter()
         self.env = gym.make(task_id(task), split=split, house_indices=[index], image_size=size, shader=shader)

@@ -34,7 +34,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import publish, stamp  # noqa: E402
 
-import crl_bench.envs  # noqa: E402,F401  (registers the tasks)
+import crl_bench.tasks  # noqa: E402,F401  (registers the tasks)
 from crl_bench.embodiment import MOVE_FORWARD, STOP, TURN_LEFT, TURN_RIGHT  # noqa: E402
 from crl_bench.models.policy import run_rnn_over_episodes  # noqa: E402
 from crl_bench.profiles import DOWNSTREAM_PROFILES  # noqa: E402

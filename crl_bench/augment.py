@@ -108,6 +108,14 @@ def to_float_chw(x: torch.Tensor) -> torch.Tensor:
     return x
 
 
+def frames_to_float_chw(frames: torch.Tensor) -> torch.Tensor:
+    """uint8 (..., H, W, 3) frames (any leading dims, e.g. a rollout's (T, N)) -> float (B, 3, H, W)
+    in [0, 1], the leading dims flattened into B."""
+    if frames.dtype != torch.uint8 or frames.shape[-1] != 3:
+        raise ValueError(f"expected uint8 frames (..., H, W, 3), got {tuple(frames.shape)} {frames.dtype}")
+    return to_float_chw(frames.reshape(-1, *frames.shape[-3:]))
+
+
 def _rand(shape: tuple[int, ...], like: torch.Tensor, generator: torch.Generator | None) -> torch.Tensor:
     """Uniform [0, 1) float32 draws on ``like``'s device (drawn on the generator's device, then moved)."""
     device = generator.device if generator is not None else like.device

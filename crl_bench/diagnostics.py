@@ -40,7 +40,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from crl_bench.methods.base import to_float_chw
+from crl_bench.augment import frames_to_float_chw
 
 HELDOUT_FILE = "diagnostics/heldout_frames.npz"
 """Where a run keeps its held-out frames (rendered once, reused on ``--resume``)."""
@@ -101,7 +101,7 @@ def pixel_diversity(frames: torch.Tensor, pairs: int = 256, seed: int = 0) -> fl
     flat = frames.reshape(-1, *frames.shape[-3:])
     if flat.shape[0] < 2:
         return 0.0
-    grey = to_float_chw(flat.cpu()).mean(dim=1, keepdim=True)
+    grey = frames_to_float_chw(flat.cpu()).mean(dim=1, keepdim=True)
     thumbs = F.adaptive_avg_pool2d(grey, 16).flatten(1)
     i, j = _pairs(len(thumbs), pairs, seed)
     return float(((thumbs[i] - thumbs[j]) ** 2).mean(dim=1).sqrt().mean())
@@ -114,7 +114,7 @@ def lpips_diversity(lpips, frames: torch.Tensor, pairs: int = 64, seed: int = 0)
     if flat.shape[0] < 2:
         return 0.0
     i, j = _pairs(flat.shape[0], pairs, seed)
-    x = to_float_chw(flat.cpu())
+    x = frames_to_float_chw(flat.cpu())
     return float(lpips(x[i], x[j]).mean())
 
 
@@ -133,7 +133,7 @@ def reward_profile(model, frames: torch.Tensor, draws: int = 4, chunk: int = 512
     device = next(model.parameters()).device
     per = []
     for _ in range(draws):
-        per.append(torch.cat([model.view_dissimilarity(to_float_chw(frames[k: k + chunk].to(device))).cpu()
+        per.append(torch.cat([model.view_dissimilarity(frames_to_float_chw(frames[k: k + chunk].to(device))).cpu()
                               for k in range(0, len(frames), chunk)]))
     model.train(was_training)
     r = torch.stack(per)  # (draws, N)
@@ -148,7 +148,7 @@ def render_heldout_frames(image_size: int, houses: int = 8, per_house: int = 8, 
     arguments, same frames."""
     import gymnasium as gym
 
-    import crl_bench.envs  # noqa: F401  (registers the tasks)
+    import crl_bench.tasks  # noqa: F401  (registers the tasks)
 
     kwargs = {"shader": shader} if shader is not None else {}
     rng = np.random.default_rng(seed)

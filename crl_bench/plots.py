@@ -8,44 +8,12 @@ import csv
 import json
 from pathlib import Path
 
-import matplotlib
-
 from crl_bench.bootstrap import mean_se
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-
-
-def save_figure(fig, out: Path) -> Path:
-    """Lay out, write and close a matplotlib figure (parent folders created)."""
-    fig.tight_layout()
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out)
-    plt.close(fig)
-    return out
-
+from crl_bench.figures import plt, save_figure
+from crl_bench.profiles import run_label
 
 OLD_COLUMNS = {"episode_tiles_visited": "episode_endpoint_tiles"}
 """Columns of older ``metrics.csv`` files under their current names (the same numbers)."""
-VARIANT_FIELDS = ("reward_norm_stat", "crl_reward_pairs", "crl_reward_offset", "agent", "gps_compass",
-                  "reward_shuffle", "stop_ends_episode", "house_steps")
-"""Config fields whose non-default value names a run's variant in its label (``crl [crl_reward_pairs=8]``)."""
-
-
-def run_label(config: dict) -> str:
-    """A run's label: its method, and each :data:`VARIANT_FIELDS` value that differs from
-    :class:`~crl_bench.profiles.PretrainConfig`'s default (fields an older run lacks count as default)."""
-    from dataclasses import fields
-
-    from crl_bench.profiles import PretrainConfig
-
-    defaults = {f.name: f.default for f in fields(PretrainConfig)}
-    changed = [f"{k}={config[k]}" for k in VARIANT_FIELDS if k in config and k in defaults and config[k] != defaults[k]]
-    method = config.get("method", "?")
-    return f"{method} [{', '.join(changed)}]" if changed else method
-
-
 def read_metrics(run_dir: Path) -> tuple[str, list[dict]]:
     """(label, rows) of a run directory's ``metrics.csv`` (label: :func:`run_label` of its config.json;
     older column names read as today's, :data:`OLD_COLUMNS`)."""

@@ -440,3 +440,17 @@ def get_il_profile(name: str, task: str, learner: str = "bc", **overrides) -> IL
     if task != "instructionnav":
         cfg = cfg.replace(eval_max_distance=DOWNSTREAM_PROFILES[name].eval_max_distance)
     return cfg.replace(**overrides)
+
+
+VARIANT_FIELDS = ("reward_norm_stat", "crl_reward_pairs", "crl_reward_offset", "agent", "gps_compass",
+                  "reward_shuffle", "stop_ends_episode", "house_steps")
+"""Config fields whose non-default value names a run's variant in its label (``crl [crl_reward_pairs=8]``)."""
+
+
+def run_label(config: dict) -> str:
+    """A run's label: its method, and each :data:`VARIANT_FIELDS` value that differs from
+    :class:`PretrainConfig`'s default (fields an older run lacks count as default)."""
+    defaults = {f.name: f.default for f in dataclasses.fields(PretrainConfig)}
+    changed = [f"{k}={config[k]}" for k in VARIANT_FIELDS if k in config and k in defaults and config[k] != defaults[k]]
+    method = config.get("method", "?")
+    return f"{method} [{', '.join(changed)}]" if changed else method

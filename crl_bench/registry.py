@@ -1,21 +1,27 @@
 """The task registry, built from the registered ``CRL-`` envs: one obvious place for the tasks.
 
-Each task is one file under ``crl_bench/envs/`` whose class (registered with ManiSkill's
+Each task is one file under ``crl_bench/tasks/`` whose class (registered with ManiSkill's
 ``@register_env("CRL-<Name>-v0")``) declares what the harness needs: ``TASK_NAME`` (the short name
 the CLI and harness use), ``GOAL_KEY`` (its goal observation), ``HAS_GOAL``, ``METRICS`` and
-``TABLE_ORDER``. Adding a task is adding such a file (and importing it in ``crl_bench/envs``);
-every list of tasks (CLI choices, harness, tables, tests) comes from :func:`tasks`.
+``TABLE_ORDER``. Every list of tasks (CLI choices, harness, tables, tests) comes from :func:`tasks`:
+the built-in tasks and any other ``CRL-`` task registered by then (a user's own task file).
 
-Building the registry imports ``crl_bench.envs`` (ManiSkill, SAPIEN) on first use, never at import.
+The registry sits below the tasks and imports nothing of crl-bench: its first lookup imports the
+:data:`BUILTIN` package (ManiSkill, SAPIEN) by name, as gymnasium's registry imports an entry
+point, never at import.
 """
 
 from __future__ import annotations
 
-import functools
+import importlib
 from dataclasses import dataclass
 
 TASK_PREFIX = "CRL-"
 """Gym ids of crl-bench tasks start with this."""
+BUILTIN = "crl_bench.tasks"
+"""The package whose import registers the built-in tasks."""
+TASK_ATTRIBUTES = ("TASK_NAME", "GOAL_KEY", "HAS_GOAL", "METRICS", "TABLE_ORDER")
+"""What a task's env class declares for the harness (a registered ``CRL-`` env without them is no task)."""
 
 
 @dataclass(frozen=True)
@@ -39,16 +45,15 @@ class TaskInfo:
         return tuple(self.cls.METRICS)
 
 
-@functools.cache
 def tasks() -> dict[str, TaskInfo]:
-    """Every registered crl-bench task, ``{short name: TaskInfo}``, in table order."""
+    """Every registered crl-bench task, ``{short name: TaskInfo}``, in table order (the built-in
+    tasks are registered on the first call)."""
+    importlib.import_module(BUILTIN)  # registration (a no-op once imported)
     from mani_skill.utils.registration import REGISTERED_ENVS
 
-    import crl_bench.envs  # noqa: F401  (registration)
-    from crl_bench.envs.nav_base import NavEnv
-
     found = [TaskInfo(spec.cls.TASK_NAME, uid, spec.cls) for uid, spec in REGISTERED_ENVS.items()
-             if uid.startswith(TASK_PREFIX) and isinstance(spec.cls, type) and issubclass(spec.cls, NavEnv)]
+             if uid.startswith(TASK_PREFIX) and isinstance(spec.cls, type)
+             and all(hasattr(spec.cls, a) for a in TASK_ATTRIBUTES)]
     names = [t.name for t in found]
     if len(set(names)) != len(names):
         raise RuntimeError(f"two registered tasks share a TASK_NAME: {sorted(names)}")

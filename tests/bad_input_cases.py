@@ -20,7 +20,7 @@ _ENVS: dict = {}
 
 
 def _env(task="CRL-PointNav-v0", **kw):
-    import crl_bench.envs  # noqa: F401
+    import crl_bench.tasks  # noqa: F401
 
     key = (task, tuple(sorted(kw.items())))
     if key not in _ENVS:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import gymnasium as gym
 import pytest
 
-import crl_bench.envs  # noqa: F401  (registers the tasks)
+import crl_bench.tasks  # noqa: F401  (registers the tasks)
 
 _ENVS: dict = {}
 

@@ -10,9 +10,9 @@ import pytest
 from mani_skill.utils.registration import REGISTERED_ENVS, register_env
 
 from crl_bench import registry
-from crl_bench.envs.pointnav import PointNavEnv
 from crl_bench.harness.evaluate import metric_keys
 from crl_bench.harness.run import run_tasks
+from crl_bench.tasks.pointnav import PointNavEnv
 
 
 def test_registry_lists_every_crl_env():
@@ -32,14 +32,12 @@ def test_a_new_task_is_one_class():
         TASK_NAME = "testnav"
         TABLE_ORDER = 50
 
-    registry.tasks.cache_clear()
     try:
         assert "testnav" in registry.task_names(goal=True) and "testnav" in run_tasks()
         assert metric_keys("testnav") == metric_keys("pointnav")
     finally:
         del REGISTERED_ENVS["CRL-TestNav-v0"]
         gym.registry.pop("CRL-TestNav-v0", None)
-        registry.tasks.cache_clear()
     assert "testnav" not in registry.task_names()
 
 

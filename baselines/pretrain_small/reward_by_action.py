@@ -59,7 +59,7 @@ def walk(image_size: int, split: str, houses: int, steps: int, seed: int) -> tup
     (GROUPS, PITCH, house) groups of each step. Same arguments, same walk."""
     import gymnasium as gym
 
-    import crl_bench.envs  # noqa: F401  (registers the tasks)
+    import crl_bench.tasks  # noqa: F401  (registers the tasks)
     from crl_bench.embodiment import ACTION_NAMES
 
     rng = np.random.default_rng(seed)
@@ -91,11 +91,11 @@ def walk(image_size: int, split: str, houses: int, steps: int, seed: int) -> tup
 @torch.no_grad()
 def rewards(model, frames: np.ndarray, draws: int, seed: int, chunk: int = 256) -> np.ndarray:
     """Per frame, the raw CRL reward averaged over ``draws`` augmentation draws."""
-    from crl_bench.methods.base import to_float_chw
+    from crl_bench.augment import frames_to_float_chw
 
     model.generator = torch.Generator().manual_seed(seed)
     x = torch.from_numpy(frames)
-    per = [torch.cat([model.view_dissimilarity(to_float_chw(x[k: k + chunk])) for k in range(0, len(x), chunk)])
+    per = [torch.cat([model.view_dissimilarity(frames_to_float_chw(x[k: k + chunk])) for k in range(0, len(x), chunk)])
            for _ in range(draws)]
     return torch.stack(per).mean(dim=0).numpy()
 

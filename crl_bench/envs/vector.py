@@ -69,13 +69,13 @@ from crl_bench.envs.workers import (  # noqa: F401  (make_worker_env, declared_s
 from crl_bench.metrics import COVERAGE_METRICS, GOAL_METRICS
 from crl_bench.registry import task_id
 
-__all__ = ["BACKENDS", "METRIC_KEYS", "BatchedEnv", "EnvWorkerError", "gymnasium_finals", "make_vector_env",
+__all__ = ["BACKENDS", "BatchedEnv", "EnvWorkerError", "gymnasium_finals", "make_vector_env",
            "make_worker_env", "maniskill_finals"]
 
 BACKENDS = ("auto", "cpu", "gpu")
 """Valid ``backend`` arguments of :func:`make_vector_env`."""
 
-METRIC_KEYS = GOAL_METRICS + COVERAGE_METRICS
+EPISODE_METRICS = GOAL_METRICS + COVERAGE_METRICS
 """Task metrics copied into ``info["episode"]`` when a task provides them."""
 
 _NOT_INFO = ("final_obs", "final_info", "final_observation", "episode", "reconfigure")
@@ -174,7 +174,7 @@ class BatchedEnv(gym.vector.VectorEnv):
             seeds = None if seed is None else [int(seed) + i for i in range(self.num_envs)]
             obs, info = self._vec.reset(seed=seeds, options=options or {})
             obs = _clone(obs)
-        self._metric_keys = tuple(k for k in METRIC_KEYS if k in info)
+        self._metric_keys = tuple(k for k in EPISODE_METRICS if k in info)
         self._returns.zero_()
         self._lengths.zero_()
         self._since_rotation = 0
@@ -422,8 +422,6 @@ def make_vector_env(task: str, num_envs: int, seed: int = 0, backend: str = "aut
         env = BatchedEnv(vec, "gymnasium", env_id, "cpu")
     else:
         from mani_skill.vector.wrappers.gymnasium import ManiSkillVectorEnv
-
-        import crl_bench.envs  # noqa: F401  (registration)
 
         sim = "physx_cuda" if backend == "gpu" else "physx_cpu"
         base = gym.make(env_id, num_envs=num_envs, sim_backend=sim, **env_kwargs)

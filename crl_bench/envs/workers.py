@@ -75,7 +75,9 @@ def make_worker_env(env_id: str, env_kwargs: dict, lp_threads: int | None = None
     torch.set_num_threads(1)
     from mani_skill.utils.wrappers.gymnasium import CPUGymWrapper
 
-    import crl_bench.envs  # noqa: F401  (registers the tasks in a fresh process)
+    from crl_bench.registry import tasks
+
+    tasks()  # registers the tasks in a fresh process
 
     gc.freeze()  # the worker's own process: nothing imported so far is garbage
     return CPUGymWrapper(gym.make(env_id, num_envs=1, sim_backend="physx_cpu", **env_kwargs))

@@ -23,13 +23,12 @@ from crl_bench.files import atomic_write_bytes
 from crl_bench.metrics import COVERAGE_METRICS, GOAL_METRICS, INSTRUCTION_METRICS
 from crl_bench.registry import task_id, task_info
 
-METRIC_KEYS = GOAL_METRICS
-"""The metrics of the goal tasks (habitat's measures), in table order."""
-COVERAGE_KEYS = COVERAGE_METRICS
-"""The coverage metrics every task reports (:mod:`crl_bench.envs.coverage`): the exploration
-task's metrics, and in every episode record."""
-INSTRUCTION_KEYS = tuple(m for m in INSTRUCTION_METRICS if m not in METRIC_KEYS + ("path_length",))
+INSTRUCTION_EXTRA = tuple(m for m in INSTRUCTION_METRICS if m not in GOAL_METRICS + ("path_length",))
 """The metrics instruction following adds to the goal tasks' (nDTW, SDTW, oracle success)."""
+RECORD_METRICS = GOAL_METRICS + INSTRUCTION_EXTRA + COVERAGE_METRICS
+"""Every metric an episode record holds (None where its task has no such metric): the goal tasks'
+(habitat's measures, :data:`crl_bench.metrics.GOAL_METRICS`), instruction following's extra ones
+and the coverage every task reports (:data:`crl_bench.metrics.COVERAGE_METRICS`)."""
 
 
 def metric_keys(task: str) -> tuple[str, ...]:
@@ -95,7 +94,7 @@ class EpisodeRecord:
     sdtw: float | None = None
     oracle_success: float | None = None
     endpoint_tiles: float | None = None
-    """The episode's coverage (:data:`COVERAGE_KEYS`, :mod:`crl_bench.envs.coverage`)."""
+    """The episode's coverage (:data:`crl_bench.metrics.COVERAGE_METRICS`, :mod:`crl_bench.envs.coverage`)."""
     swept_cells_1m: float | None = None
     swept_cells_0p5m: float | None = None
     swept_share_1m: float | None = None
@@ -165,7 +164,7 @@ def _run_episodes(env: gym.Env, agent: Agent, episode_indices: list, seed: int, 
             task=base.TASK_NAME, split=base.split, episode_id=ep.episode_id, seed=seed,
             start_geodesic_distance=float(base.start_distance[0]),
             positions=positions, actions=actions,
-            **{m: (float(info[m][0]) if m in info else None) for m in METRIC_KEYS + INSTRUCTION_KEYS + COVERAGE_KEYS},
+            **{m: (float(info[m][0]) if m in info else None) for m in RECORD_METRICS},
             steps=len(actions),
             path_length=float(info["path_length"][0]) if "path_length" in info else None))
     return records

@@ -114,9 +114,9 @@ def evaluate_agent(agent_name: str | None, run_dir: Path | None, split: str = "v
     exploration episodes (the first of each house; ``episodes``: the first N of those), and its label."""
     import gymnasium as gym
 
-    import crl_bench.envs  # noqa: F401  (registers the tasks)
+    import crl_bench.tasks  # noqa: F401  (registers the tasks)
     from crl_bench.harness.evaluate import evaluate
-    from crl_bench.plots import run_label
+    from crl_bench.profiles import run_label
 
     kwargs = {"image_size": image_size}
     if run_dir is not None:

@@ -108,7 +108,7 @@ def eval_indices(cfg: ILConfig, split: str) -> list[int]:
 def shuffled_donors(split: str, indices: list[int]) -> list[tuple[np.ndarray, int]]:
     """The instruction each evaluated episode gets in the shuffled control (module docstring)."""
     from crl_bench.envs.episodes import load_episodes
-    from crl_bench.envs.instructionnav import MAX_INSTRUCTION_TOKENS, load_vocabulary
+    from crl_bench.tasks.instructionnav import MAX_INSTRUCTION_TOKENS, load_vocabulary
 
     if len(indices) < 2:
         raise ValueError("the shuffled-instruction control needs at least 2 evaluation episodes per split")
@@ -281,7 +281,7 @@ def _run_il_cell(cfg: ILConfig, method: str, encoder_dir: Path | None, cell_dir:
         goal = task_class(cfg.task).GOAL_KEY
         vocab = 0
         if goal == "instruction":
-            from crl_bench.envs.instructionnav import load_vocabulary
+            from crl_bench.tasks.instructionnav import load_vocabulary
 
             vocab = len(load_vocabulary())
         pixel_encoder = None

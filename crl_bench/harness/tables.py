@@ -24,9 +24,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from crl_bench.bootstrap import cluster_counts, draw, interval, mean_se  # noqa: E402
+from crl_bench.figures import save_figure  # noqa: E402
 from crl_bench.files import load_json, load_jsonl  # noqa: E402
-from crl_bench.harness.evaluate import COVERAGE_KEYS, METRIC_KEYS, metric_keys, redo_fix  # noqa: E402
-from crl_bench.plots import save_figure  # noqa: E402
+from crl_bench.harness.evaluate import metric_keys, redo_fix  # noqa: E402
+from crl_bench.metrics import COVERAGE_METRICS, GOAL_METRICS  # noqa: E402
 from crl_bench.probes.cells import PROBE_TASK  # noqa: E402
 
 COLUMN_NAMES = {"spl": "SPL", "softspl": "SoftSPL", "success": "Success", "distance_to_goal": "DistanceToGoal",
@@ -46,7 +47,8 @@ def curve_key(task: str, default_key: str) -> str:
     return f"episode_{info.metrics[0]}" if info is not None and not info.has_goal else default_key
 
 
-def aggregate(cells: list[dict], keys: tuple[str, ...] = METRIC_KEYS + COVERAGE_KEYS) -> dict[str, dict[str, float]]:
+def aggregate(cells: list[dict],
+              keys: tuple[str, ...] = GOAL_METRICS + COVERAGE_METRICS) -> dict[str, dict[str, float]]:
     """Mean and standard error over seeds of each metric of ``keys`` the cells all report:
     ``{metric: {mean, se, n}}``."""
     out = {}
@@ -218,7 +220,7 @@ def csv_table(cells: list[dict], gaps: dict | None = None) -> str:
     gaps = bootstrap_gaps(cells) if gaps is None else gaps
     buf = io.StringIO()
     w = csv.writer(buf)
-    keys = METRIC_KEYS + COVERAGE_KEYS
+    keys = GOAL_METRICS + COVERAGE_METRICS
     w.writerow(["method", "task", "n_seeds"] + [f"{m}_{s}" for m in keys for s in ("mean", "se")]
                + ["gap_reference"] + [f"{m}_gap{s}" for m in keys for s in ("", "_lo", "_hi")])
     for method in methods:

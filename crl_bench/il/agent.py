@@ -1,10 +1,8 @@
-"""The trained Seq2Seq policy as a habitat-style evaluation agent, and its evaluation on a split.
+"""The trained Seq2Seq policy as a habitat-style evaluation agent.
 
-:class:`Seq2SeqAgent` plugs into :func:`crl_bench.harness.evaluate.evaluate` (``reset()``,
-``act(observations) -> action`` on one env's unbatched observations); :func:`evaluate_policy`
-runs it on a task's fixed episodes (InstructionNav: ``val_seen`` or ``val_unseen``) and returns
-the mean of the task's metrics (VLN-CE's success, SPL, nDTW, SDTW, oracle success, path length,
-distance to goal) with the per-episode records.
+:class:`Seq2SeqAgent` has the agent interface of :func:`crl_bench.harness.evaluate.evaluate`
+(``reset()``, ``act(observations) -> action`` on one env's unbatched observations); the harness
+(:mod:`crl_bench.harness.imitation`) runs it on a task's fixed episodes.
 """
 
 from __future__ import annotations
@@ -14,7 +12,7 @@ import torch
 
 from crl_bench.il.seq2seq import IMAGEGOAL_KEY, Seq2SeqPolicy
 
-__all__ = ["Seq2SeqAgent", "evaluate_policy"]
+__all__ = ["Seq2SeqAgent"]
 
 
 class Seq2SeqAgent:
@@ -47,18 +45,3 @@ class Seq2SeqAgent:
                                               torch.tensor([self.prev]), self.state)
         self.prev = int(logits.argmax(-1)[0])
         return self.prev
-
-
-def evaluate_policy(policy: Seq2SeqPolicy, encoder, task: str, split: str, episode_indices=None,
-                    image_size: int = 64, seed: int = 0, progress: bool = False, **env_kwargs) -> tuple[dict, list]:
-    """Mean metrics ``{metric: value}`` of the agent on ``split``'s fixed episodes (all, or
-    ``episode_indices``), and the :class:`~crl_bench.harness.evaluate.EpisodeRecord` list.
-    ``env_kwargs`` go to ``gym.make`` (e.g. ``max_episode_steps`` for a short smoke run)."""
-    from crl_bench.harness.evaluate import evaluate, make_eval_env, summarize
-
-    env = make_eval_env(task, split, image_size=image_size, **env_kwargs)
-    try:
-        records = evaluate(env, Seq2SeqAgent(policy, encoder), episode_indices, seed=seed, progress=progress)
-    finally:
-        env.close()
-    return summarize(records), records

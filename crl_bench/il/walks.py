@@ -12,7 +12,7 @@ Layout and safety:
 
 - ``key.json``: the cache key (:func:`walks_key`): task, split, image size, ``max_episode_steps``,
   the episode file's sha256 and a hash of the source of the code that renders and walks
-  (:func:`render_code_hash`: ``crl_bench/envs`` and ``crl_bench/scenes``). Any change gives another
+  (:func:`render_code_hash`: ``crl_bench/envs``, ``scenes``, ``tasks`` and ``embodiment.py``). Any change gives another
   digest, so another directory: a stale cache is never read, it is just left behind.
 - ``ep<index>.safetensors``: one walk, written atomically (:func:`crl_bench.files.atomic_write_bytes`)
   with its key digest, episode index and the sha256 of its tensors in the metadata. A build killed
@@ -46,8 +46,9 @@ __all__ = ["FORMAT_VERSION", "Walk", "WalkCacheError", "WalkCache", "render_code
 
 FORMAT_VERSION = 1
 """Layout of a walk file; bump when it changes (a new key digest, so a new cache directory)."""
-RENDER_PACKAGES = ("envs", "scenes")
-"""Subpackages of ``crl_bench`` whose source can change a rendered frame or the oracle's walk."""
+RENDER_PACKAGES = ("envs", "scenes", "tasks", "embodiment.py")
+"""Parts of ``crl_bench`` (subpackages, or a module's file) whose source can change a rendered frame
+or the oracle's walk."""
 NO_ACTION = -1
 """``prev_actions`` at step 0 in a walk file (the policy's ``none_action`` when encoded)."""
 STALE_TEMP_S = 3600.0
@@ -80,8 +81,8 @@ def render_code_hash() -> str:
     """sha256 of the source files of :data:`RENDER_PACKAGES` (paths and bytes, in sorted order)."""
     root = Path(__file__).resolve().parents[1]
     h = hashlib.sha256(f"walks format {FORMAT_VERSION}".encode())
-    for pkg in RENDER_PACKAGES:
-        for p in sorted((root / pkg).rglob("*.py")):
+    for part in RENDER_PACKAGES:
+        for p in sorted((root / part).rglob("*.py")) if (root / part).is_dir() else [root / part]:
             h.update(str(p.relative_to(root)).encode() + b"\0" + p.read_bytes() + b"\0")
     return h.hexdigest()
 

@@ -17,8 +17,8 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from crl_bench.augment import RandomShift
-from crl_bench.methods.base import fit_steps, to_float_chw
+from crl_bench.augment import RandomShift, frames_to_float_chw
+from crl_bench.methods.base import fit_steps
 from crl_bench.methods.crl import CRL
 from crl_bench.models.encoders import make_encoder
 
@@ -94,8 +94,8 @@ class ATC(CRL):
         def atc_loss():
             sel = pairs[torch.randint(0, len(pairs), (min(self.cfg.rep_batch_size, len(pairs)),),
                                       generator=self.generator)]
-            anchor = to_float_chw(frames[sel[:, 0], sel[:, 1]].to(self.device))
-            positive = to_float_chw(frames[sel[:, 2], sel[:, 1]].to(self.device))
+            anchor = frames_to_float_chw(frames[sel[:, 0], sel[:, 1]].to(self.device))
+            positive = frames_to_float_chw(frames[sel[:, 2], sel[:, 1]].to(self.device))
             return self.atc.loss(self.shift(anchor, generator=self.generator),
                                  self.shift(positive, generator=self.generator))
 

@@ -13,7 +13,9 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from crl_bench.methods.base import Method, SimCLRLearner, fit_steps, to_float_chw
+from crl_bench.augment import frames_to_float_chw
+from crl_bench.methods.base import Method, fit_steps
+from crl_bench.methods.simclr import SimCLRLearner
 
 
 class BinaryCodeAutoencoder(nn.Module):
@@ -82,7 +84,7 @@ class Counts(Method):
         return torch.tensor(out, device=codes.device)
 
     def intrinsic_reward(self, frames, dones):
-        x = to_float_chw(frames.to(self.device))
+        x = frames_to_float_chw(frames.to(self.device))
         return count_bonus(self.visit(self.hash_codes(x)), self.cfg.counts_beta)
 
     def update(self, frames, dones):

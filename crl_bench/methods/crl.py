@@ -15,7 +15,9 @@ ending its episode (their ``habitat_baselines/rl/ppo/ppo_trainer.py`` with ``RL.
 
 from __future__ import annotations
 
-from crl_bench.methods.base import Method, SimCLRLearner, crl_reward, to_float_chw  # noqa: F401
+from crl_bench.augment import frames_to_float_chw
+from crl_bench.methods.base import Method
+from crl_bench.methods.simclr import SimCLRLearner
 
 
 class CRL(Method):
@@ -31,7 +33,8 @@ class CRL(Method):
 
     def intrinsic_reward(self, frames, dones):
         self.simclr.eval()
-        return self.simclr.view_dissimilarity(to_float_chw(frames.to(self.device)), pairs=self.cfg.crl_reward_pairs)
+        x = frames_to_float_chw(frames.to(self.device))
+        return self.simclr.view_dissimilarity(x, pairs=self.cfg.crl_reward_pairs)
 
     def update(self, frames, dones):
         return {"contrastive_loss": self.simclr.fit(self, frames)}

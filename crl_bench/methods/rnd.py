@@ -13,7 +13,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from crl_bench.methods.base import Method, fit_steps, to_float_chw
+from crl_bench.augment import frames_to_float_chw
+from crl_bench.methods.base import Method, fit_steps
 from crl_bench.models.encoders import make_encoder
 from crl_bench.rl.ppo_math import RunningMeanStd
 
@@ -40,7 +41,7 @@ class RND(Method):
 
     def observe_warmup(self, frames: torch.Tensor) -> None:
         """Initialise the observation statistics from random-agent frames (uint8 (..., H, W, 3))."""
-        self.obs_rms.update(to_float_chw(frames.cpu()))
+        self.obs_rms.update(frames_to_float_chw(frames.cpu()))
         self.needs_warmup = False
 
     def _target_input(self, x: torch.Tensor) -> torch.Tensor:
@@ -56,7 +57,7 @@ class RND(Method):
         return ((self.predictor(x) - tgt) ** 2).mean(dim=-1)
 
     def intrinsic_reward(self, frames, dones):
-        x = to_float_chw(frames.to(self.device))
+        x = frames_to_float_chw(frames.to(self.device))
         with torch.no_grad():
             err = self.prediction_error(x)
         self.obs_rms.update(x.cpu())

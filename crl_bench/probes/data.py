@@ -246,7 +246,7 @@ def _render_split(split: str, poses: dict[str, np.ndarray], cfg: ProbeDataConfig
     import gymnasium as gym
     import torch
 
-    import crl_bench.envs  # noqa: F401  (registers the tasks)
+    import crl_bench.tasks  # noqa: F401  (registers the tasks)
 
     own = env is None
     if own:

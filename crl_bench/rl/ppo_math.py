@@ -1,8 +1,8 @@
-"""The PPO math shared by every trainer: GAE, clipped losses, running statistics, InfoNCE.
+"""The PPO math shared by every trainer: GAE, clipped losses, running statistics.
 
 Everything here is a pure function or a tiny stateful helper over torch tensors, so it can be unit
 tested on hand-computed numbers (``tests/rl/test_ppo_math.py``) and reused by the pretraining
-methods (CRL, RND, counts) and the downstream agents alike.
+methods (RND's observation statistics) and the downstream agents alike.
 
 Conventions
 -----------
@@ -19,7 +19,6 @@ from collections.abc import Sequence
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 
 __all__ = [
     "compute_gae",
@@ -27,7 +26,6 @@ __all__ = [
     "RunningMeanStd",
     "RewardForwardFilter",
     "DiscountedReturnNormalizer",
-    "info_nce",
 ]
 
 
@@ -403,25 +401,3 @@ class IntrinsicRewardScaler:
         self.returns.load_state_dict(state["returns"])
         self.filter.load_state_dict(state["filter"])
         self.rms.load_state_dict(state["rms"])
-
-
-def info_nce(z1: torch.Tensor, z2: torch.Tensor, temperature: float = 0.07) -> torch.Tensor:
-    """NT-Xent (SimCLR) loss over ``2B`` views; ``z1[i]`` and ``z2[i]`` are the positive pair.
-
-    ``z1``, ``z2``: ``(B, D)`` embeddings; they are L2-normalised here (a no-op for the already
-    normalised output of :class:`crl_bench.models.encoders.ProjectionHead`). With
-    ``z = cat(z1, z2)`` and ``s_ij = z_i . z_j / temperature``, the loss is the mean over all
-    ``2B`` anchors of ``-log(exp(s_{i,p(i)}) / sum_{j != i} exp(s_ij))`` where ``p(i)`` is the
-    other view of the same sample; every other view in the batch is a negative.
-    """
-    if z1.ndim != 2 or z1.shape != z2.shape:
-        raise ValueError(f"z1 and z2 must both be (B, D); got {tuple(z1.shape)} and {tuple(z2.shape)}")
-    b = z1.shape[0]
-    if b < 1:
-        raise ValueError("info_nce needs a batch of at least one pair")
-    z = F.normalize(torch.cat([z1, z2], dim=0), dim=1)
-    logits = z @ z.t() / temperature
-    self_mask = torch.eye(2 * b, dtype=torch.bool, device=z.device)
-    logits = logits.masked_fill(self_mask, float("-inf"))
-    targets = torch.cat([torch.arange(b, 2 * b), torch.arange(0, b)]).to(z.device)
-    return F.cross_entropy(logits, targets)

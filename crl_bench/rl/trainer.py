@@ -27,6 +27,7 @@ import os
 import time
 from dataclasses import asdict
 from pathlib import Path
+from typing import Protocol
 
 import torch
 from torch import nn
@@ -36,7 +37,6 @@ from crl_bench import tracking
 from crl_bench.diagnostics import RewardColumns, RolloutDiagnostics
 from crl_bench.embodiment import ACTION_NAMES
 from crl_bench.envs.vector import BatchedEnv
-from crl_bench.methods.base import Method
 from crl_bench.models.policy import ActorCritic
 from crl_bench.profiles import PretrainConfig
 from crl_bench.registry import task_info
@@ -51,6 +51,28 @@ REWARD_PARTS = 4
 """A rollout's per-frame intrinsic rewards are computed in this many parts (see ``_reward_part_steps``)."""
 EPISODE_LOG_NAMES = {"episode_len": "length"}
 """``info["episode"]`` keys (ManiSkill's names) logged under another name (``episode_length``)."""
+
+
+class Method(Protocol):
+    """What the trainer asks of a pretraining method (:class:`crl_bench.methods.base.Method` is one):
+    a raw intrinsic reward for arriving at frames (``reward_per_frame``: once per rollout, as the
+    weights only change after it), a representation update on the rollout's frames, and its
+    weights, optimisers and other state for the checkpoint."""
+
+    reward_per_frame: bool
+    generator: torch.Generator
+
+    def intrinsic_reward(self, frames: torch.Tensor, dones: torch.Tensor) -> torch.Tensor: ...
+
+    def update(self, frames: torch.Tensor, dones: torch.Tensor) -> dict[str, float]: ...
+
+    def modules(self) -> dict[str, nn.Module]: ...
+
+    def optimizers(self) -> dict[str, torch.optim.Optimizer]: ...
+
+    def extra_state(self) -> dict: ...
+
+    def load_extra_state(self, state: dict) -> None: ...
 
 
 class NonFiniteError(RuntimeError):

@@ -11,7 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
 
-from crl_bench.plots import save_figure  # noqa: E402
+from crl_bench.figures import save_figure  # noqa: E402
 from crl_bench.scenes.house import House, wall_rects  # noqa: E402
 from crl_bench.scenes.raster import ROOM_COLORS  # noqa: E402
 

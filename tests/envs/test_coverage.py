@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import torch
 
-import crl_bench.envs  # noqa: F401  (registers the tasks)
+import crl_bench.tasks  # noqa: F401  (registers the tasks)
 from crl_bench.envs.coverage import SEEN_RANGE, Coverage, HouseMaps
 from crl_bench.metrics import COVERAGE_METRICS
 from crl_bench.scenes.furniture import CATEGORIES

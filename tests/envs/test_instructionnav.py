@@ -12,8 +12,6 @@ from tolerance import elementwise_atol
 
 from crl_bench import metrics
 from crl_bench.envs.episodes import load_episodes
-from crl_bench.envs.instructionnav import MAX_INSTRUCTION_TOKENS, VOCAB_FILE, InstructionNavEnv, load_vocabulary
-from crl_bench.envs.objectnav import VIEW_POINT_RADIUS
 from crl_bench.harness.evaluate import OracleAgent, RandomAgent, evaluate, summarize
 from crl_bench.instructions.generate import (
     LANDMARK_DISTANCE,
@@ -24,6 +22,8 @@ from crl_bench.instructions.generate import (
 )
 from crl_bench.instructions.vocab import UNK, Vocabulary, tokenize
 from crl_bench.scenes.house import generate_house
+from crl_bench.tasks.instructionnav import MAX_INSTRUCTION_TOKENS, VOCAB_FILE, InstructionNavEnv, load_vocabulary
+from crl_bench.tasks.objectnav import VIEW_POINT_RADIUS
 
 EPISODES = [0, 30, 61, 95]
 """The val_unseen episodes the env tests play (four houses)."""

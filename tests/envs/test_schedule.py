@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import pytest
 
-from crl_bench.envs.explore import ExploreEnv
-from crl_bench.envs.pointnav import PointNavEnv
 from crl_bench.envs.schedule import EpisodeSchedule
 from crl_bench.scenes.goal_fields import GoalFields
+from crl_bench.tasks.explore import ExploreEnv
+from crl_bench.tasks.pointnav import PointNavEnv
 
 
 def schedule(cls=ExploreEnv, split="pretrain", mode="random", per_house=1, min_steps=0, houses=None):

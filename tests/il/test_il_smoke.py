@@ -5,15 +5,16 @@ import gymnasium as gym
 import pytest
 
 from crl_bench.checkpoint import load_encoder, save_encoder
-from crl_bench.envs.instructionnav import load_vocabulary
-from crl_bench.il.agent import evaluate_policy
+from crl_bench.harness.evaluate import evaluate, make_eval_env, summarize
+from crl_bench.il.agent import Seq2SeqAgent
 from crl_bench.il.config import ILConfig
 from crl_bench.il.trainer import ILTrainer, build_policy, env_collector
 from crl_bench.models.encoders import make_encoder
+from crl_bench.tasks.instructionnav import load_vocabulary
 
 
 def test_bc_on_instructionnav_end_to_end(tmp_path):
-    import crl_bench.envs  # noqa: F401  (registers the tasks)
+    import crl_bench.tasks  # noqa: F401  (registers the tasks)
 
     save_encoder(tmp_path / "enc", make_encoder("small_cnn", 48), {"method": "random"})
     encoder, manifest = load_encoder(tmp_path / "enc")
@@ -30,8 +31,12 @@ def test_bc_on_instructionnav_end_to_end(tmp_path):
         assert e.labels[-1] == 0 and 5 < len(e) < 500  # the oracle walked to the goal and STOPped
         assert e.features.shape == (len(e), encoder.feature_dim)
         assert int(e.goal["instruction_length"]) > 3
-    summary, records = evaluate_policy(policy, encoder, "instructionnav", "val_unseen", [0], image_size=48,
-                                       max_episode_steps=10)
+    env = make_eval_env("instructionnav", "val_unseen", image_size=48, max_episode_steps=10)
+    try:
+        records = evaluate(env, Seq2SeqAgent(policy, encoder), [0], progress=False)
+    finally:
+        env.close()
+    summary = summarize(records)
     for m in ("success", "spl", "ndtw", "sdtw", "oracle_success", "distance_to_goal"):
         assert m in summary
     assert 0.0 <= summary["ndtw"] <= 1.0 and summary["distance_to_goal"] > 0

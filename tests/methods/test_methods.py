@@ -13,9 +13,9 @@ from tolerance import elementwise_atol
 from crl_bench.checkpoint import CheckpointError, load_encoder
 from crl_bench.methods import METHODS, method_class
 from crl_bench.methods.atc import temporal_pairs
-from crl_bench.methods.base import crl_reward
 from crl_bench.methods.counts import Counts, count_bonus
 from crl_bench.methods.rnd import RND
+from crl_bench.methods.simclr import crl_reward
 from crl_bench.pretrain import run_pretraining
 from crl_bench.profiles import get_profile
 from crl_bench.rl.trainer import CHECKPOINT, NonFiniteError

@@ -11,7 +11,7 @@ import pytest
 import sapien
 from tolerance import elementwise_atol
 
-import crl_bench.envs  # noqa: F401  (registers the tasks)
+import crl_bench.tasks  # noqa: F401  (registers the tasks)
 from crl_bench.embodiment import AgentConfig
 from crl_bench.envs.nav_base import NavEnv
 from crl_bench.scenes.build import (

@@ -22,7 +22,7 @@ import torch
 from mani_skill.utils.registration import register_env
 
 from crl_bench.envs.nav_base import NavEnv
-from crl_bench.envs.pointnav import point_goal_cells, random_point_goal
+from crl_bench.tasks.pointnav import point_goal_cells, random_point_goal
 
 
 @register_env("CRL-ImageNav-v0", max_episode_steps=500)

@@ -45,11 +45,11 @@ from crl_bench import metrics
 from crl_bench.embodiment import DEFAULT_AGENT
 from crl_bench.envs.episodes import EPISODE_SETS, TASKS_DIR, EpisodeSet, write_text_atomic
 from crl_bench.envs.nav_base import NavEnv
-from crl_bench.envs.objectnav import view_mask
 from crl_bench.envs.oracle import oracle_path
-from crl_bench.envs.pointnav import point_goal_cells
 from crl_bench.instructions.generate import describe_path
 from crl_bench.instructions.vocab import Vocabulary, tokenize
+from crl_bench.tasks.objectnav import view_mask
+from crl_bench.tasks.pointnav import point_goal_cells
 
 MAX_EPISODE_STEPS = 500
 """VLN-CE's step limit; the oracle's reference walk must STOP within it too."""
