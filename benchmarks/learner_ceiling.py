@@ -90,7 +90,7 @@ def child(variant: str, updates: int, out: Path) -> None:
     from crl_bench.models.encoders import make_encoder
     from crl_bench.models.policy import ActorCritic
     from crl_bench.profiles import get_profile
-    from crl_bench.rl.trainer import PPOTrainer
+    from crl_bench.rl.pretraining import pretraining_trainer
 
     overrides, threads = VARIANTS[variant]
     torch.set_num_threads(threads)
@@ -105,8 +105,8 @@ def child(variant: str, updates: int, out: Path) -> None:
     method = method_class(cfg.method)(cfg, torch.device("cpu"))
     policy = (ActorCritic(make_encoder(cfg.policy_encoder, cfg.image_size), None, hidden_size=cfg.hidden_size)
               if method.uses_policy else None)
-    trainer = PPOTrainer(cfg, FreeExploreEnv(cfg.num_envs, cfg.image_size), policy, method, run_dir,
-                         intrinsic=True, device=torch.device("cpu"))
+    trainer = pretraining_trainer(cfg, FreeExploreEnv(cfg.num_envs, cfg.image_size), policy, method, run_dir,
+                                  device=torch.device("cpu"))
     marks = []
     log = trainer._log
 

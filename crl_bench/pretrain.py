@@ -22,7 +22,8 @@ from crl_bench.models.policy import ActorCritic
 from crl_bench.profiles import PretrainConfig
 from crl_bench.registry import task_info
 from crl_bench.rl import distributed
-from crl_bench.rl.trainer import PPOTrainer, resolve_device
+from crl_bench.rl.pretraining import pretraining_trainer
+from crl_bench.rl.trainer import resolve_device
 
 """The goal observation each task's policy consumes."""
 
@@ -77,7 +78,7 @@ def run_pretraining(cfg: PretrainConfig, out: Path, resume: bool = False, weight
             policy = ActorCritic(make_encoder(enc_name, cfg.image_size), goal, hidden_size=cfg.hidden_size).to(device)
             if cls.kind == "downstream":
                 method.policy = policy
-        trainer = PPOTrainer(cfg, envs, policy, method, out, intrinsic=cls.kind == "explore", device=device)
+        trainer = pretraining_trainer(cfg, envs, policy, method, out, intrinsic=cls.kind == "explore", device=device)
         summary = trainer.train(resume=resume, progress=progress, stop_after=stop_after)
     finally:
         envs.close()

@@ -46,6 +46,12 @@ class PPOConfig:
     normalize_advantages: bool = True
     """Standardise the advantages of each minibatch (cleanrl; habitat-baselines' configs set
     ``use_normalized_advantage: False``)."""
+    rollout_steps: int = 128
+    """Steps per env per PPO rollout."""
+    ppo_epochs: int = 4
+    """PPO epochs per rollout."""
+    total_frames: int = 10_000_000
+    """Environment frames collected over the run (over every env and worker)."""
     checkpoint_every: int = 10
     """Updates between atomic checkpoints."""
     device: str = "auto"
@@ -92,15 +98,9 @@ class PretrainConfig(PPOConfig):
     """Parallel environments (processes on CPU, sub-scenes on GPU)."""
     max_episode_steps: int = 500
     """Steps before an exploration episode ends and the agent moves to a new house."""
-    total_frames: int = 10_000_000
-    """Environment frames collected over the run."""
     # --- policy (PPO with an LSTM, habitat's defaults)
     policy_encoder: str = "resnet18_gn"
     """Visual encoder of the exploration policy (trained by PPO, separate from the representation)."""
-    rollout_steps: int = 128
-    """Steps per env per PPO rollout."""
-    ppo_epochs: int = 4
-    """PPO epochs per rollout."""
     # --- representation (SimCLR)
     encoder: str = "resnet50_gn"
     """Representation encoder architecture (``crl_bench.models.encoders.ENCODERS``)."""

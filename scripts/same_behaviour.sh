@@ -3,8 +3,8 @@
 # byte comparison of what they write. Runs: crl pretraining inline and with the representation lane
 # threaded; `crl-bench run` with one PointNav RL cell; `crl-bench run` with one InstructionNav BC
 # cell. Compared: every metrics.csv (timing columns dropped: frames/s and *_s), every
-# .safetensors (the oracle's cached walks by their tensors), every episodes.jsonl, results.json (timings
-# dropped).
+# .safetensors (tensors and metadata as data: JSON key order aside, a walk's cache key aside), every
+# episodes.jsonl, results.json (timings dropped).
 # Usage: bash scripts/same_behaviour.sh OLD_CHECKOUT NEW_CHECKOUT OUT
 set -euo pipefail
 OLD=$(realpath "$1"); NEW=$(realpath "$2"); OUT=$3
@@ -34,12 +34,21 @@ def digest(p):
             if isinstance(x, list): return [strip(v) for v in x]
             return x
         return hashlib.sha256(json.dumps(strip(json.loads(p.read_text())), sort_keys=True).encode()).hexdigest()
-    if "il_walks" in p.parts:  # a walk: its tensors (the metadata holds the cache key, a hash of the source)
+    if p.suffix == ".safetensors":  # tensors, and metadata as data (a config's key order or a walk's cache key aside)
         from safetensors import safe_open
         h = hashlib.sha256()
         with safe_open(str(p), "np") as f:
             for k in sorted(f.keys()):
                 h.update(k.encode() + f.get_tensor(k).tobytes())
+            meta = dict(f.metadata() or {})
+        if "il_walks" in p.parts:
+            meta.pop("key_digest", None)  # the cache key hashes the source
+        def parse(v):
+            try:
+                return json.loads(v)
+            except ValueError:
+                return v
+        h.update(json.dumps({k: parse(v) for k, v in meta.items()}, sort_keys=True).encode())
         return h.hexdigest()
     return hashlib.sha256(p.read_bytes()).hexdigest()
 def key(root, p):  # a walk's cache directory is named by the source's hash: compare walks by episode

@@ -117,7 +117,7 @@ def run_cell(cfg: DownstreamConfig, encoder_dir: Path | None, cell_dir: Path, pr
                                split="train", worker_restarts=cfg.worker_restarts,
                                worker_timeout_s=cfg.worker_timeout_s, **env_kwargs)
         try:
-            PPOTrainer(cfg, envs, policy, None, cell_dir, intrinsic=False, device=device).train(
+            PPOTrainer(cfg, envs, policy, cell_dir, label=f"{cfg.method} {envs.task}", device=device).train(
                 resume=True, progress=progress)
         finally:
             envs.close()

@@ -1,6 +1,6 @@
 """Resuming a run exactly where it stopped: the part of a checkpoint beyond weights and RNGs.
 
-A trainer checkpoint (:meth:`crl_bench.rl.trainer.PPOTrainer.save_checkpoint`) holds the models,
+A trainer checkpoint (:class:`crl_bench.rl.checkpointing.Checkpoints`) holds the models,
 optimisers, RNGs and reward statistics. :func:`rollout_state` adds what the *next* rollout starts
 from: every env's state, episode and episode schedule
 (:meth:`crl_bench.envs.vector.BatchedEnv.get_resume_state`) and the rollout's carried inputs (the

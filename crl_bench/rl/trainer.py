@@ -1,22 +1,26 @@
 """PPO with an LSTM policy over batched envs, shared by pretraining and downstream training.
 
-One update: collect ``rollout_steps`` steps from every env (the reward is the method's intrinsic
-reward, normalised by the running std of the discounted intrinsic return, or the task's reward);
-compute GAE with bootstrap on truncation; run PPO epochs over minibatches of whole env sequences;
-let the method train its representation on the rollout's frames; log; checkpoint atomically
-every ``checkpoint_every`` updates (:mod:`crl_bench.rl.checkpointing`). ``resume=True`` continues
-from the last checkpoint with the same frame count; the checkpoint also holds the envs' states and
-the rollout's carried inputs (:mod:`crl_bench.rl.resume`), so a resumed run continues exactly as
-an uninterrupted one. The math (GAE, losses, normalisers) lives in :mod:`crl_bench.rl.ppo_math`.
+One update, as :meth:`PPOTrainer.train` reads top to bottom:
 
-The work that reads or trains the representation (per-rollout intrinsic rewards, in four parts as
-the rollout fills; the diagnostics' reward columns; the representation update) goes through a
-:class:`~crl_bench.rl.lane.RepresentationLane`: with ``cfg.overlap_representation`` a second
-thread runs it beside the policy update and the next collection, with the same results as inline.
+1. **collect** ``rollout_steps`` steps from every env (:meth:`PPOTrainer.collect`); the rewards come
+   from a pluggable source (:mod:`crl_bench.rl.rewards`: the task's reward, a method's intrinsic
+   reward per step, or per rollout);
+2. **represent**: queue the method's representation update on the rollout's frames (and the
+   diagnostics' reward columns) on the representation lane (:mod:`crl_bench.rl.lane`): with
+   ``overlap`` a second thread runs it beside the PPO update and the next collection, with the same
+   numbers as inline;
+3. **learn**: GAE with bootstrap on truncation, PPO epochs over minibatches of whole env sequences
+   (:meth:`PPOTrainer.update_policy`; the math lives in :mod:`crl_bench.rl.ppo_math`);
+4. **log** the update's row in ``metrics.csv``, and **checkpoint** atomically every
+   ``checkpoint_every`` updates (:mod:`crl_bench.rl.checkpointing`). ``resume=True`` continues from
+   the last checkpoint exactly as an uninterrupted run would (the checkpoint holds the envs' states
+   and the rollout's carried inputs too: :mod:`crl_bench.rl.resume`).
 
-Under ``torchrun`` (:mod:`crl_bench.rl.distributed`) each worker collects from its own envs,
-gradients are averaged over workers (DD-PPO), frames count over all workers, and only rank 0
-writes files.
+What pretraining adds (the method, its diagnostics, warm-up steps, whether the lane may run in a
+thread) comes in a :class:`Pretraining` (:func:`crl_bench.rl.pretraining.pretraining_trainer` builds
+one from a :class:`~crl_bench.profiles.PretrainConfig`). Under ``torchrun``
+(:mod:`crl_bench.rl.distributed`) each worker collects from its own envs, gradients are averaged
+over workers (DD-PPO), frames count over all workers, and only rank 0 writes files.
 """
 
 from __future__ import annotations
@@ -25,7 +29,7 @@ import json
 import math
 import os
 import time
-from dataclasses import asdict
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Protocol
 
@@ -36,33 +40,30 @@ from tqdm import tqdm
 from crl_bench import tracking
 from crl_bench.diagnostics import RewardColumns, RolloutDiagnostics
 from crl_bench.embodiment import ACTION_NAMES
-from crl_bench.envs.vector import BatchedEnv
 from crl_bench.models.policy import ActorCritic
-from crl_bench.profiles import PretrainConfig
-from crl_bench.registry import task_info
+from crl_bench.profiles import PPOConfig
 from crl_bench.rl import distributed
-from crl_bench.rl.checkpointing import CHECKPOINT, TrainerCheckpoints
+from crl_bench.rl.checkpointing import CHECKPOINT, Checkpoints, TrainingState
 from crl_bench.rl.lane import RepresentationLane
 from crl_bench.rl.ppo_math import IntrinsicRewardScaler, ppo_losses
-from crl_bench.rl.run_log import append_row
+from crl_bench.rl.rewards import EnvReward, RewardSource, arrived_frames
+from crl_bench.rl.run_log import append_row, keep_rows_through
 from crl_bench.rl.storage import RolloutStorage, obs_spec_from_batch
 
-REWARD_PARTS = 4
-"""A rollout's per-frame intrinsic rewards are computed in this many parts (see ``_reward_part_steps``)."""
+__all__ = ["CHECKPOINT", "Method", "NonFiniteError", "PPOTrainer", "Pretraining", "resolve_device"]
+
 EPISODE_LOG_NAMES = {"episode_len": "length"}
 """``info["episode"]`` keys (ManiSkill's names) logged under another name (``episode_length``)."""
+POSTFIX = ("fps", "reward", "contrastive_loss", "episode_endpoint_tiles", "episode_softspl")
+"""Columns the progress bar shows."""
 
 
 class Method(Protocol):
     """What the trainer asks of a pretraining method (:class:`crl_bench.methods.base.Method` is one):
-    a raw intrinsic reward for arriving at frames (``reward_per_frame``: once per rollout, as the
-    weights only change after it), a representation update on the rollout's frames, and its
-    weights, optimisers and other state for the checkpoint."""
+    a representation update on the rollout's frames, and its weights, optimisers, generator and other
+    state for the checkpoint (its intrinsic reward is the reward source's business)."""
 
-    reward_per_frame: bool
     generator: torch.Generator
-
-    def intrinsic_reward(self, frames: torch.Tensor, dones: torch.Tensor) -> torch.Tensor: ...
 
     def update(self, frames: torch.Tensor, dones: torch.Tensor) -> dict[str, float]: ...
 
@@ -73,6 +74,21 @@ class Method(Protocol):
     def extra_state(self) -> dict: ...
 
     def load_extra_state(self, state: dict) -> None: ...
+
+
+@dataclass
+class Pretraining:
+    """What pretraining adds to the PPO loop."""
+
+    method: Method
+    """Trains its representation on each rollout's frames (on the representation lane)."""
+    columns: RewardColumns | None = None
+    """The diagnostics' reward columns (and, when set, the rollout's action and frame diagnostics)."""
+    overlap: bool = False
+    """The representation lane runs in a second thread (only where nothing else reads the model)."""
+    warmup_steps: int = 0
+    """Random-agent steps before the first rollout whose frames the method observes (RND's
+    observation statistics; only while the method ``needs_warmup``)."""
 
 
 class NonFiniteError(RuntimeError):
@@ -86,23 +102,31 @@ def resolve_device(name: str) -> torch.device:
     return torch.device(name)
 
 
-class PPOTrainer(TrainerCheckpoints):
-    """Trains ``policy`` on ``envs`` with PPO; ``method`` supplies intrinsic rewards (or None).
+class PPOTrainer:
+    """Trains ``policy`` on ``envs`` with PPO (module docstring).
 
     Args:
-        cfg: the run's settings (PPO fields of :class:`PretrainConfig`).
+        cfg: the PPO settings (:class:`~crl_bench.profiles.PPOConfig`; its ``asdict`` is the run's
+            ``config.json`` and the checkpoint's identity).
         envs: batched envs (:func:`crl_bench.envs.vector.make_vector_env`).
         policy: the actor-critic (None: uniform random actions and no PPO, e.g. ``random``).
-        method: the pretraining method (None for purely extrinsic downstream training).
         run_dir: where ``metrics.csv``, ``config.json`` and the checkpoint go.
-        intrinsic: reward from ``method.intrinsic_reward`` (True) or the envs' reward (False).
+        reward: the reward source (default: the task's reward).
+        reward_scaler: the intrinsic reward's running statistics, checkpointed (default: a fresh one).
+        pretraining: the method and what comes with it (None: downstream training).
+        random_from: the first action the random agent draws (1: never STOP).
+        label: the progress bar's label.
     """
 
-    def __init__(self, cfg: PretrainConfig, envs: BatchedEnv, policy: ActorCritic | None, method: Method | None,
-                 run_dir: Path, intrinsic: bool = True, device: torch.device | None = None):
-        self.cfg, self.envs, self.policy, self.method = cfg, envs, policy, method
-        self.run_dir = Path(run_dir)
-        self.intrinsic = intrinsic
+    def __init__(self, cfg: PPOConfig, envs, policy: ActorCritic | None, run_dir: Path,
+                 reward: RewardSource | None = None, reward_scaler: IntrinsicRewardScaler | None = None,
+                 pretraining: Pretraining | None = None, random_from: int = 0, label: str = "",
+                 device: torch.device | None = None):
+        self.cfg, self.envs, self.policy, self.run_dir = cfg, envs, policy, Path(run_dir)
+        self.reward = reward if reward is not None else EnvReward()
+        self.pre = pretraining
+        self.method = pretraining.method if pretraining is not None else None
+        self.random_from, self.label = random_from, label
         self.device = device or resolve_device(cfg.device)
         self.num_envs = envs.num_envs
         self.dist = distributed.context()
@@ -110,20 +134,19 @@ class PPOTrainer(TrainerCheckpoints):
         self.num_updates = math.ceil(cfg.total_frames / self.frames_per_update)
         self.optimizer = (torch.optim.Adam([p for p in policy.parameters() if p.requires_grad], lr=cfg.lr,
                                            eps=cfg.adam_eps) if policy is not None else None)
-        self.reward_norm = IntrinsicRewardScaler(self.num_envs, gamma=cfg.gamma,
-                                                 stat=getattr(cfg, "reward_norm_stat", "return_std"))
-        self.diagnostics = bool(getattr(cfg, "diagnostics", False)) and intrinsic and method is not None
-        self.reward_columns = RewardColumns(cfg, method, self.run_dir) if self.diagnostics else None
+        self.generator = torch.Generator().manual_seed(distributed.worker_seed(cfg.seed))
+        self.state = TrainingState(self.generator, reward_scaler or IntrinsicRewardScaler(self.num_envs, cfg.gamma),
+                                   envs, policy, self.optimizer, self.method)
+        self.checkpoints = Checkpoints(self.run_dir, asdict(cfg))
+        self.overlapping = pretraining is not None and pretraining.overlap and self.dist.world_size == 1
         self.lane = RepresentationLane(threaded=False)  # threaded during train() where allowed
-        self._pending = self._bar = None
+        self._pending = self._bar = self._storage = self._wandb_run = None
         self._update_start = 0.0
         self._last_arrived: torch.Tensor | None = None
-        self.generator = torch.Generator().manual_seed(distributed.worker_seed(cfg.seed))
         if policy is not None:
             distributed.broadcast_module(policy)
-        if method is not None:
-            for m in method.modules().values():
-                distributed.broadcast_module(m)
+        for m in (self.method.modules().values() if self.method is not None else ()):
+            distributed.broadcast_module(m)
         self.update_idx = 0
         self.frames = 0
         self.metrics_path = self.run_dir / "metrics.csv"
@@ -131,49 +154,24 @@ class PPOTrainer(TrainerCheckpoints):
     # ------------------------------------------------------------------ main loop
     def train(self, resume: bool = False, progress: bool = True, stop_after: int | None = None) -> dict:
         """Run to ``cfg.total_frames`` (or ``stop_after`` more updates, to simulate a kill)."""
-        if self.run_dir.exists() and not self.run_dir.is_dir():
-            raise ValueError(f"the run directory {self.run_dir} is a file; give --out a directory")
-        try:
-            self.run_dir.mkdir(parents=True, exist_ok=True)
-        except PermissionError:
-            raise ValueError(f"cannot create the run directory {self.run_dir} (permission denied); give --out a "
-                             "writable directory") from None
-        if not os.access(self.run_dir, os.W_OK):
-            raise ValueError(f"the run directory {self.run_dir} is not writable; give --out a writable directory")
-        if resume and (self.run_dir / CHECKPOINT).exists():
-            self.load_checkpoint()  # before config.json is written: a foreign checkpoint leaves the directory as it was
-        elif self.dist.is_main:
-            self._truncate_metrics()  # starting at update 0: rows of an earlier start of this run go
+        self._open_run_dir()
+        if resume and self.checkpoints.exists():  # before config.json: a foreign checkpoint leaves the directory
+            self.update_idx, self.frames = self.checkpoints.load(self.state)
         if self.dist.is_main:
+            keep_rows_through(self.metrics_path, self.update_idx)  # rows of updates not in the checkpoint go
             (self.run_dir / "config.json").write_text(json.dumps(asdict(self.cfg), indent=2))
-        obs, _ = self.envs.reset(seed=distributed.worker_seed(self.cfg.seed) + 1000 * self.update_idx)
-        if self.method is not None and getattr(self.method, "needs_warmup", False):
-            obs = self._warmup(obs)
-        storage = RolloutStorage(self.cfg.rollout_steps, self.num_envs, obs_spec_from_batch(obs),
-                                 hidden_size=self.policy.hidden_size if self.policy else 1, device=self.device)
-        storage.reset(obs, self.policy.initial_state(self.num_envs) if self.policy else None)
-        self._restore_rollout(storage)
-        bar = tqdm(total=self.num_updates, initial=self.update_idx, disable=not progress or not self.dist.is_main,
-                   unit="update",
-                   desc=f"{self.cfg.method} {self.envs.task}")
-        done_updates = 0
-        self.lane, self._pending, self._bar = RepresentationLane(threaded=self._can_overlap()), None, bar
-        if self.reward_columns is not None:
-            self.reward_columns.prefetch()  # the held-out frames, before the loop
+        storage = self._start_rollouts()
+        bar = self._bar = tqdm(total=self.num_updates, initial=self.update_idx, unit="update", desc=self.label,
+                               disable=not progress or not self.dist.is_main)
+        self.lane, self._pending, done_updates = RepresentationLane(threaded=self.overlapping), None, 0
+        if self.pre is not None and self.pre.columns is not None:
+            self.pre.columns.prefetch()  # the held-out frames, before the loop
         try:
             while self.update_idx < self.num_updates:
                 t0 = self._update_start = time.perf_counter()
                 episodes, reward_mean, timing = self.collect(storage)  # logs the previous update's row
                 t1 = time.perf_counter()
-                # the representation step on this rollout, queued before the PPO update so that a
-                # threaded lane runs it beside both the update and the next collection (neither reads
-                # the representation; the lane's order, and so every number, is the same inline)
-                frames, self._last_arrived = self._last_arrived, None
-                rgb, dones = storage.obs["rgb"], storage.dones
-                if self.lane.threaded:  # the lane reads them beside the next collection, which refills storage
-                    rgb, dones = rgb.clone(), dones.clone()
-                step = self.lane.submit(self._representation_step, rgb, dones, frames, reward_mean,
-                                        self.update_idx + 1)
+                step = self._submit_representation_step(storage, reward_mean)
                 t2 = time.perf_counter()  # (inline, the representation step ran in between: its own rep_s)
                 logs = self.update_policy(storage) if self.policy is not None else {}
                 self._check_finite(logs, self.update_idx + 1)
@@ -189,8 +187,8 @@ class PPOTrainer(TrainerCheckpoints):
                 stop = stop_after is not None and done_updates >= stop_after
                 if checkpoint or stop or not self.lane.threaded:
                     self._finish_pending()
-                if checkpoint:
-                    self.save_checkpoint()  # between rollouts: the envs' and the rollout's state go in too
+                if checkpoint:  # between rollouts: the envs' and the rollout's state go in too
+                    self.checkpoints.save(self.state, storage, self.update_idx, self.frames)
                 if stop:
                     break
             self._finish_pending()
@@ -198,26 +196,124 @@ class PPOTrainer(TrainerCheckpoints):
             self.lane.close()
             self.lane = RepresentationLane(threaded=False)
         bar.close()
-        if getattr(self, "_wandb_run", None) is not None:
+        if self._wandb_run is not None:
             self._wandb_run.finish()
             self._wandb_run = None
         return {"updates": self.update_idx, "frames": self.frames, "finished": self.update_idx >= self.num_updates}
 
-    def _can_overlap(self) -> bool:
-        """Whether the representation step may run beside the next policy update and collection
-        (``cfg.overlap_representation``): only where neither reads the representation model, i.e.
-        the method's reward is computed once per rollout after it (crl, atc) or there is no policy
-        (random), and not under torchrun (two threads' collectives could interleave)."""
-        m = self.method
-        return (bool(getattr(self.cfg, "overlap_representation", False)) and m is not None
-                and self.dist.world_size == 1 and (m.reward_per_frame or self.policy is None))
+    def _open_run_dir(self) -> None:
+        if self.run_dir.exists() and not self.run_dir.is_dir():
+            raise ValueError(f"the run directory {self.run_dir} is a file; give --out a directory")
+        try:
+            self.run_dir.mkdir(parents=True, exist_ok=True)
+        except PermissionError:
+            raise ValueError(f"cannot create the run directory {self.run_dir} (permission denied); give --out a "
+                             "writable directory") from None
+        if not os.access(self.run_dir, os.W_OK):
+            raise ValueError(f"the run directory {self.run_dir} is not writable; give --out a writable directory")
+
+    def _start_rollouts(self) -> RolloutStorage:
+        """Reset the envs (warm-up steps first, where the method needs them) and a storage that
+        starts from them, or from the checkpoint's rollout after a resume."""
+        obs, _ = self.envs.reset(seed=distributed.worker_seed(self.cfg.seed) + 1000 * self.update_idx)
+        if self.method is not None and getattr(self.method, "needs_warmup", False):
+            obs = self._warmup(obs)
+        storage = RolloutStorage(self.cfg.rollout_steps, self.num_envs, obs_spec_from_batch(obs),
+                                 hidden_size=self.policy.hidden_size if self.policy else 1, device=self.device)
+        storage.reset(obs, self.policy.initial_state(self.num_envs) if self.policy else None)
+        self.checkpoints.restore_rollout(self.envs, storage)
+        return storage
+
+    # ------------------------------------------------------------------ rollout
+    @torch.no_grad()
+    def collect(self, storage: RolloutStorage) -> tuple[dict, float, dict]:
+        """Fill ``storage`` with one rollout; return finished-episode means, mean reward, timings
+        (and, with the diagnostics, the rollout's action and frame diagnostics)."""
+        finished: dict[str, list[float]] = {}
+        t_env = t_reward = 0.0
+        render0 = self._render_seconds()
+        diag = RolloutDiagnostics(ACTION_NAMES) if self.pre is not None and self.pre.columns is not None else None
+        finals: list[tuple[int, torch.Tensor, torch.Tensor]] = []  # (step, done mask, final frames)
+        self.reward.begin(self.lane)
+        for step in range(self.cfg.rollout_steps):
+            obs, state, prev_actions, starts = storage.step_inputs()
+            if self.policy is not None:
+                actions, log_probs, values, new_state = self.policy.act(obs, state, prev_actions, starts)
+            else:
+                actions, new_state = self._random_actions(), state
+                log_probs = values = torch.zeros(self.num_envs)
+            t = time.perf_counter()
+            next_obs, env_reward, term, trunc, info = self.envs.step(actions.cpu())
+            t_env += time.perf_counter() - t
+            done = info["done_mask"]
+            arrived = None
+            if diag is not None or self.reward.needs_arrived:  # an ended episode's last frame, not the next one's first
+                arrived = (torch.where(done[:, None, None, None], info["final_obs"]["rgb"], next_obs["rgb"])
+                           if bool(done.any()) else next_obs["rgb"])
+            if diag is not None:
+                diag.step(actions, obs["rgb"], arrived, info, done)
+            if (self.reward.keeps_finals or diag is not None) and bool(done.any()):
+                finals.append((step, done.clone(), info["final_obs"]["rgb"][done].clone()))
+            t = time.perf_counter()
+            reward = self.reward.step(arrived, env_reward, done)
+            t_reward += time.perf_counter() - t
+            bootstrap = None if self.policy is not None else torch.zeros(self.num_envs)
+            if self.policy is not None and bool(trunc.any()):
+                # value of the final observation, with the state that saw it (bootstrap on truncation)
+                bootstrap = self.policy.get_value(_to(info["final_obs"], self.device), new_state,
+                                                  actions.to(self.device), torch.zeros_like(done).to(self.device))
+            storage.insert(_to(next_obs, self.device), new_state, actions, log_probs, values, reward, done,
+                           trunc, bootstrap)
+            for k, v in info["episode"].items():
+                if bool(done.any()):  # logged as episode_<name>: episode_length, episode_return, ...
+                    finished.setdefault(EPISODE_LOG_NAMES.get(k, k), []).extend(v[done].float().tolist())
+            self.reward.after_insert(step, storage, finals)
+        self._finish_pending()  # the previous update's row (its representation step ran before these rewards)
+        self._last_arrived = arrived_frames(storage, finals) if diag is not None else None
+        rewards, lane_s, wait_s = self.reward.finish(storage, self.generator)
+        means = {k: sum(v) / len(v) for k, v in finished.items() if v}
+        render = self._render_seconds() - render0
+        out = {"env_s": t_env, "render_s": render, "simulate_s": max(0.0, t_env - render),
+               "reward_s": t_reward + lane_s, "reward_wait_s": wait_s}
+        if diag is not None:
+            out.update(diag.summary())
+        return means, sum(rewards) / len(rewards), out
+
+    def _random_actions(self) -> torch.Tensor:
+        """Uniform random actions (N,) from ``random_from`` (1: without STOP) to the last action."""
+        return torch.randint(self.random_from, self.envs.single_action_space.n, (self.num_envs,),
+                             generator=self.generator)
+
+    def _render_seconds(self) -> float:
+        fn = getattr(self.envs, "render_seconds", None)
+        return float(fn()) if callable(fn) else 0.0
+
+    def _warmup(self, obs: dict) -> dict:
+        """Random-agent steps whose frames initialise a method's observation statistics (RND)."""
+        frames = [obs["rgb"]]
+        for _ in range(self.pre.warmup_steps):
+            obs, _, _, _, _ = self.envs.step(self._random_actions())
+            frames.append(obs["rgb"])
+        self.method.observe_warmup(torch.stack(frames))
+        return obs
+
+    # ------------------------------------------------------------------ representation
+    def _submit_representation_step(self, storage: RolloutStorage, reward_mean: float):
+        """Queue the representation step on this rollout before the PPO update, so that a threaded
+        lane runs it beside both the update and the next collection (neither reads the
+        representation; the lane's order, and so every number, is the same inline)."""
+        frames, self._last_arrived = self._last_arrived, None
+        rgb, dones = storage.obs["rgb"], storage.dones
+        if self.lane.threaded:  # the lane reads them beside the next collection, which refills storage
+            rgb, dones = rgb.clone(), dones.clone()
+        return self.lane.submit(self._representation_step, rgb, dones, frames, reward_mean, self.update_idx + 1)
 
     def _representation_step(self, frames, dones, arrived, reward_mean: float, update: int) -> dict:
-        """The method's representation update on a rollout's frames and the diagnostics' reward
-        columns (computed first, with the representation that made the rollout's reward); returns
-        their log columns with their own timing (``rep_s``)."""
+        """The diagnostics' reward columns (first, with the representation that made the rollout's
+        reward), then the method's representation update; their log columns and ``rep_s``."""
         t = time.perf_counter()
-        logs = self.reward_columns(arrived, reward_mean, update) if self.reward_columns is not None else {}
+        columns = self.pre.columns if self.pre is not None else None
+        logs = columns(arrived, reward_mean, update) if columns is not None else {}
         if self.method is not None:
             logs.update(self.method.update(frames, dones))
         logs["rep_s"] = time.perf_counter() - t
@@ -240,151 +336,7 @@ class PPOTrainer(TrainerCheckpoints):
         self._log(row)
         if self._bar is not None:
             self._bar.update(1)
-            self._bar.set_postfix({k: f"{row[k]:.3g}" for k in ("fps", "reward", "contrastive_loss",
-                                                             "episode_endpoint_tiles", "episode_softspl")
-                             if k in row and row[k] == row[k]})
-
-    # ------------------------------------------------------------------ rollout
-    @torch.no_grad()
-    def collect(self, storage: RolloutStorage) -> tuple[dict, float, dict]:
-        """Fill ``storage`` with one rollout; return finished-episode means, mean reward, timings
-        (and, with ``cfg.diagnostics``, the rollout's action and frame diagnostics)."""
-        finished: dict[str, list[float]] = {}
-        rewards = []
-        t_env = t_reward = 0.0
-        render0 = self._render_seconds()
-        intrinsic = self.intrinsic and self.method is not None and self.policy is not None
-        per_rollout = intrinsic and self.method.reward_per_frame
-        raw_steps: list[torch.Tensor] = []  # per-step raw intrinsic rewards, scaled after the rollout
-        finals: list[tuple[int, torch.Tensor, torch.Tensor]] = []  # (step, done mask, final frames)
-        diag = RolloutDiagnostics(ACTION_NAMES) if self.diagnostics else None
-        part_steps = self._reward_part_steps() if per_rollout else 0
-        part_start, parts = 0, []  # per-rollout rewards, computed in parts
-        for step in range(self.cfg.rollout_steps):
-            obs, state, prev_actions, starts = storage.step_inputs()
-            if self.policy is not None:
-                actions, log_probs, values, new_state = self.policy.act(obs, state, prev_actions, starts)
-            else:
-                actions = self._random_actions()
-                log_probs = values = torch.zeros(self.num_envs)
-                new_state = state
-            t = time.perf_counter()
-            next_obs, env_reward, term, trunc, info = self.envs.step(actions.cpu())
-            t_env += time.perf_counter() - t
-            done = info["done_mask"]
-            if diag is not None or (intrinsic and not per_rollout):
-                arrived = (torch.where(done[:, None, None, None], info["final_obs"]["rgb"], next_obs["rgb"])
-                           if bool(done.any()) else next_obs["rgb"])
-            if diag is not None:
-                diag.step(actions, obs["rgb"], arrived, info, done)
-            if (per_rollout or diag is not None) and bool(done.any()):
-                finals.append((step, done.clone(), info["final_obs"]["rgb"][done].clone()))
-            t = time.perf_counter()
-            if per_rollout:  # computed after the rollout (see _rollout_raw_rewards)
-                reward = torch.zeros(self.num_envs)
-            elif intrinsic:  # per step (e.g. counts count visits as they happen); scaled after the rollout
-                raw_steps.append(self.method.intrinsic_reward(arrived, done).float().cpu())
-                reward = torch.zeros(self.num_envs)
-            else:
-                reward = env_reward
-                rewards.append(float(env_reward.mean()))
-            t_reward += time.perf_counter() - t
-            bootstrap = None if self.policy is not None else torch.zeros(self.num_envs)
-            if self.policy is not None and bool(trunc.any()):
-                # value of the final observation, with the state that saw it (bootstrap on truncation)
-                bootstrap = self.policy.get_value(_to(info["final_obs"], self.device), new_state,
-                                                  actions.to(self.device), torch.zeros_like(done).to(self.device))
-            storage.insert(_to(next_obs, self.device), new_state, actions, log_probs, values, reward, done,
-                           trunc, bootstrap)
-            for k, v in info["episode"].items():
-                if bool(done.any()):  # logged as episode_<name>: episode_length, episode_return, ...
-                    finished.setdefault(EPISODE_LOG_NAMES.get(k, k), []).extend(v[done].float().tolist())
-            if per_rollout and (step + 1 - part_start == part_steps or step + 1 == self.cfg.rollout_steps):
-                # the representation lane rewards these steps' frames once the previous update trained it
-                part = (self._arrived_frames(storage, finals, part_start, step + 1),
-                        storage.dones[part_start: step + 1].clone())
-                parts.append(self.lane.submit(self._raw_rewards, *part))
-                part_start = step + 1
-        self._finish_pending()  # the previous update's row (its representation step ran before these rewards)
-        self._last_arrived = self._arrived_frames(storage, finals) if diag is not None else None
-        t_wait = 0.0
-        if intrinsic:
-            if per_rollout:
-                t = time.perf_counter()
-                done_parts = [p.result() for p in parts]
-                t_wait = time.perf_counter() - t
-                raw = torch.cat([r for r, _ in done_parts])
-                t_reward += sum(seconds for _, seconds in done_parts)  # computing them, wherever it ran
-            else:
-                raw = torch.stack(raw_steps)
-            self._write_rewards(storage, raw)
-            rewards = raw.mean(dim=1).tolist()
-        means = {k: sum(v) / len(v) for k, v in finished.items() if v}
-        render = self._render_seconds() - render0
-        out = {"env_s": t_env, "render_s": render, "simulate_s": max(0.0, t_env - render), "reward_s": t_reward,
-               "reward_wait_s": t_wait}
-        if diag is not None:
-            out.update(diag.summary())
-        return means, sum(rewards) / len(rewards), out
-
-    def _arrived_frames(self, storage: RolloutStorage, finals: list, start: int = 0,
-                        stop: int | None = None) -> torch.Tensor:
-        """(stop - start, N, H, W, 3), a copy: the frame each step of ``[start, stop)`` arrived at
-        (an episode's final frame where it ended)."""
-        stop = self.cfg.rollout_steps if stop is None else stop
-        frames = storage.arrived_obs["rgb"][start:stop].clone()
-        for step, done, final in finals:
-            if start <= step < stop:
-                frames[step - start][done.to(frames.device)] = final.to(frames.device)
-        return frames
-
-    def _reward_part_steps(self) -> int:
-        """Steps per part of a rollout whose intrinsic rewards are computed together: a quarter of
-        the rollout (so the lane can start on the first parts while the rest is collected), and at
-        most ``4 * rep_batch_size`` frames (memory)."""
-        most = max(1, max(self.num_envs, 4 * self.cfg.rep_batch_size) // self.num_envs)
-        return max(1, min(math.ceil(self.cfg.rollout_steps / REWARD_PARTS), most))
-
-    @torch.no_grad()
-    def _raw_rewards(self, frames: torch.Tensor, dones: torch.Tensor) -> tuple[torch.Tensor, float]:
-        """The raw intrinsic rewards (S, N) of S steps' arrived frames (S, N, H, W, 3), and the
-        seconds they took (run on the representation lane)."""
-        t = time.perf_counter()
-        steps, n = frames.shape[:2]
-        raw = self.method.intrinsic_reward(frames.reshape(steps * n, *frames.shape[2:]), dones.reshape(-1))
-        return raw.float().cpu().reshape(steps, n), time.perf_counter() - t
-
-    def _write_rewards(self, storage: RolloutStorage, raw: torch.Tensor) -> None:
-        """Scale raw intrinsic rewards (T, N) (``cfg.reward_norm``) into ``storage.rewards``; with
-        ``cfg.reward_shuffle`` (an ablation control) permute them over the rollout first."""
-        r = self.reward_norm(raw, storage.dones.cpu()) if self.cfg.reward_norm else raw
-        if getattr(self.cfg, "reward_shuffle", False):
-            r = r.reshape(-1)[torch.randperm(r.numel(), generator=self.generator)].reshape(r.shape)
-        storage.rewards[:] = r.to(storage.rewards.device, storage.rewards.dtype).reshape(storage.rewards.shape)
-
-    def _random_actions(self) -> torch.Tensor:
-        """Uniform random actions (N,); without STOP where STOP would end an exploration episode
-        (``cfg.stop_ends_episode``), so a random walker's episodes keep their full length and its
-        coverage per episode compares with a learnt policy's at equal length, unless the method's
-        random agent stops (``random-stop``: the CRL authors' protocol, all six actions)."""
-        explore = not task_info(self.envs.task).has_goal
-        stops = bool(getattr(self.method, "random_stops", False))
-        low = 1 if explore and getattr(self.cfg, "stop_ends_episode", False) and not stops else 0
-        return torch.randint(low, self.envs.single_action_space.n, (self.num_envs,), generator=self.generator)
-
-    def _render_seconds(self) -> float:
-        fn = getattr(self.envs, "render_seconds", None)
-        return float(fn()) if callable(fn) else 0.0
-
-    def _warmup(self, obs: dict) -> dict:
-        """Random-agent steps whose frames initialise a method's observation statistics (RND)."""
-        frames = [obs["rgb"]]
-        for _ in range(self.cfg.rnd_init_steps):
-            actions = self._random_actions()
-            obs, _, _, _, _ = self.envs.step(actions)
-            frames.append(obs["rgb"])
-        self.method.observe_warmup(torch.stack(frames))
-        return obs
+            self._bar.set_postfix({k: f"{row[k]:.3g}" for k in POSTFIX if k in row and row[k] == row[k]})
 
     # ------------------------------------------------------------------ PPO update
     def update_policy(self, storage: RolloutStorage) -> dict[str, float]:
@@ -409,7 +361,7 @@ class PPOTrainer(TrainerCheckpoints):
                         - cfg.entropy_coef * losses["entropy"])
                 if not torch.isfinite(loss):
                     raise NonFiniteError(f"PPO loss is {float(loss.detach())} at update {self.update_idx + 1}; "
-                                         f"{self._last_good()}")
+                                         f"{self.checkpoints.last_good()}")
                 self.optimizer.zero_grad(set_to_none=True)
                 loss.backward()
                 distributed.average_gradients(self.policy.parameters())
@@ -425,22 +377,16 @@ class PPOTrainer(TrainerCheckpoints):
     def _check_finite(self, logs: dict, update: int) -> None:
         for k, v in logs.items():
             if isinstance(v, float) and not math.isfinite(v):
-                raise NonFiniteError(f"{k} is {v} at update {update}; {self._last_good()}")
+                raise NonFiniteError(f"{k} is {v} at update {update}; {self.checkpoints.last_good()}")
 
     def _log(self, row: dict) -> None:
         if not self.dist.is_main:
             return
         if self.cfg.wandb:
-            self._wandb().log(row, step=row["frames"])
+            if self._wandb_run is None:  # offline unless WANDB_MODE says otherwise; the same run on resume
+                self._wandb_run = tracking.init_run(self.run_dir, asdict(self.cfg))
+            self._wandb_run.log(row, step=row["frames"])
         append_row(self.metrics_path, row)
-
-    def _wandb(self):
-        """The wandb run of the run directory (:mod:`crl_bench.tracking`: offline unless WANDB_MODE
-        says otherwise, the same run again on resume)."""
-        if getattr(self, "_wandb_run", None) is None:
-            self._wandb_run = tracking.init_run(self.run_dir, asdict(self.cfg))
-        return self._wandb_run
-
 
 
 def _to(obs: dict, device: torch.device) -> dict:

@@ -19,7 +19,7 @@ from crl_bench.models.encoders import make_encoder
 from crl_bench.models.policy import ActorCritic
 from crl_bench.profiles import get_profile
 from crl_bench.rl import distributed
-from crl_bench.rl.trainer import PPOTrainer
+from crl_bench.rl.pretraining import pretraining_trainer
 
 SIZE, HORIZON = 64, 6
 
@@ -74,7 +74,7 @@ def main(out: Path) -> None:
                 p.add_(1.0)
     envs = NoiseEnv(cfg.num_envs)
     before = {k: v.clone() for k, v in policy.state_dict().items()}
-    trainer = PPOTrainer(cfg, envs, policy, method, out / "run", intrinsic=True, device=torch.device("cpu"))
+    trainer = pretraining_trainer(cfg, envs, policy, method, out / "run", device=torch.device("cpu"))
     summary = trainer.train(progress=False)
     tensors = {f"policy.{k}": v.contiguous() for k, v in policy.state_dict().items()}
     tensors.update({f"rep.{k}": v.contiguous() for k, v in method.export_encoder().state_dict().items()})

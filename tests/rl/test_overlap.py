@@ -13,7 +13,7 @@ from crl_bench.methods import method_class
 from crl_bench.models.encoders import make_encoder
 from crl_bench.models.policy import ActorCritic
 from crl_bench.profiles import get_profile
-from crl_bench.rl.trainer import PPOTrainer
+from crl_bench.rl.pretraining import pretraining_trainer
 
 
 class ExploreNoise(NoiseEnv):
@@ -32,8 +32,8 @@ def _run(method_name: str, overlap: bool, run_dir, checkpoint_every: int = 100):
                       rep_batch_size=8, checkpoint_every=checkpoint_every, overlap_representation=overlap)
     method = method_class(method_name)(cfg, torch.device("cpu"))
     policy = (ActorCritic(make_encoder("small_cnn", SIZE), None, hidden_size=16) if method.uses_policy else None)
-    trainer = PPOTrainer(cfg, ExploreNoise(2), policy, method, run_dir, intrinsic=True, device=torch.device("cpu"))
-    assert trainer._can_overlap() == (overlap and method_name != "counts")
+    trainer = pretraining_trainer(cfg, ExploreNoise(2), policy, method, run_dir, device=torch.device("cpu"))
+    assert trainer.overlapping == (overlap and method_name != "counts")
     trainer.train(progress=False)
     rows = list(csv.DictReader(open(run_dir / "metrics.csv")))
     weights = {f"{name}.{k}": v.clone() for name, m in method.modules().items() for k, v in m.state_dict().items()}
@@ -66,8 +66,8 @@ def test_overlap_resumes_from_its_checkpoint(tmp_path):
     def trainer():
         method = method_class("crl")(cfg, torch.device("cpu"))
         policy = ActorCritic(make_encoder("small_cnn", SIZE), None, hidden_size=16)
-        return PPOTrainer(cfg, ExploreNoise(2), policy, method, tmp_path / "cut", intrinsic=True,
-                          device=torch.device("cpu")), method
+        run = pretraining_trainer(cfg, ExploreNoise(2), policy, method, tmp_path / "cut", device=torch.device("cpu"))
+        return run, method
 
     first, _ = trainer()
     assert first.train(progress=False, stop_after=3)["updates"] == 3  # killed after update 3 (checkpoint at 2)

@@ -11,8 +11,8 @@ from crl_bench.methods import method_class
 from crl_bench.models.encoders import make_encoder
 from crl_bench.models.policy import ActorCritic
 from crl_bench.profiles import get_profile
+from crl_bench.rl.pretraining import pretraining_trainer
 from crl_bench.rl.storage import RolloutStorage, obs_spec_from_batch
-from crl_bench.rl.trainer import PPOTrainer
 
 
 class FinalFrameEnv(NoiseEnv):
@@ -32,8 +32,8 @@ def _rewards(per_rollout: bool, tmp_path, **overrides) -> torch.Tensor:
     method.intrinsic_reward = lambda frames, dones: frames.float().mean(dim=(1, 2, 3)) / 255.0  # deterministic
     policy = ActorCritic(make_encoder("small_cnn", SIZE), None, hidden_size=16)
     envs = FinalFrameEnv(3)
-    trainer = PPOTrainer(cfg, envs, policy, method, tmp_path / f"{per_rollout}{sorted(overrides)}", intrinsic=True,
-                         device=torch.device("cpu"))
+    trainer = pretraining_trainer(cfg, envs, policy, method, tmp_path / f"{per_rollout}{sorted(overrides)}",
+                                  device=torch.device("cpu"))
     obs, _ = envs.reset(seed=0)
     storage = RolloutStorage(cfg.rollout_steps, 3, obs_spec_from_batch(obs), hidden_size=16)
     storage.reset(obs, policy.initial_state(3))

@@ -16,8 +16,7 @@ def _trained_weights(normalize: bool, tmp_path) -> dict[str, torch.Tensor]:
     cfg = get_downstream_profile("smoke", "fake", num_envs=2, rollout_steps=8, total_frames=2 * 8 * 2,
                                  normalize_advantages=normalize, checkpoint_every=100)
     policy = ActorCritic(make_encoder("small_cnn", SIZE), None, hidden_size=16)
-    PPOTrainer(cfg, NoiseEnv(2), policy, None, tmp_path / str(normalize), intrinsic=False,
-               device=torch.device("cpu")).train(progress=False)
+    PPOTrainer(cfg, NoiseEnv(2), policy, tmp_path / str(normalize), device=torch.device("cpu")).train(progress=False)
     return {k: v.clone() for k, v in policy.state_dict().items()}
 
 
