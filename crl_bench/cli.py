@@ -35,7 +35,7 @@ def pretrain(profile: Literal["smoke", "small", "medium", "paper"] = "small", ou
              config: Annotated[PretrainFlags, tyro.conf.arg(name="")] = PRETRAIN_FLAGS) -> int:
     """Pretrain an encoder by exploration (or load one) and write it in the common checkpoint format.
 
-    Every field of the profile's ``PretrainConfig`` is a flag (``--method rnd --seed 1 --house-steps
+    Every field of the profile's ``PretrainConfig`` is a flag (``--method rnd --seed 1 --min-steps-per-house
     0``; ``--help`` lists them with their docstrings); unset ones keep the profile's value.
 
         profile: smoke (seconds), small (a 2-core CPU), medium (small x2 frames), paper (GPUs).
@@ -43,7 +43,7 @@ def pretrain(profile: Literal["smoke", "small", "medium", "paper"] = "small", ou
         out: run directory (default runs/pretrain/<method>-<profile>-s<seed>).
         resume: continue a killed run from its last checkpoint.
         weights: ImageNet weights file (method imagenet).
-        set: FIELD=VALUE overrides of config fields, as the flags (``--set house_steps=0``).
+        set: FIELD=VALUE overrides of config fields, as the flags (``--set min_steps_per_house=0``).
         config: the config fields (flags without a prefix).
     """
     from crl_bench.methods import method_class

@@ -3,7 +3,7 @@
 :func:`flags_class` turns a config dataclass (:class:`~crl_bench.profiles.PretrainConfig`,
 :class:`~crl_bench.profiles.DownstreamConfig`) into a dataclass of the same fields, each optional
 with default ``None`` ("the profile's value") and the field's docstring as its help, so tyro makes a
-flag of each (``crl-bench pretrain --house-steps 0``, ``crl-bench run --downstream.lr 1e-4``)
+flag of each (``crl-bench pretrain --min-steps-per-house 0``, ``crl-bench run --downstream.lr 1e-4``)
 without writing any default a second time. :func:`set_fields` picks the flags a user gave.
 """
 

@@ -15,7 +15,6 @@ from pathlib import Path
 import torch
 
 from crl_bench.checkpoint import CheckpointError, load_encoder, save_encoder
-from crl_bench.embodiment import agent_config
 from crl_bench.methods import method_class
 from crl_bench.models.encoders import make_encoder
 from crl_bench.models.policy import ActorCritic
@@ -58,18 +57,9 @@ def run_pretraining(cfg: PretrainConfig, out: Path, resume: bool = False, weight
     method = cls(cfg, device)
     task = getattr(cls, "task", cfg.task)
     split = "train" if cls.kind == "downstream" else cfg.split
-    env_kwargs = {"max_episode_steps": cfg.max_episode_steps, "image_size": cfg.image_size,
-                  "agent_config": agent_config(cfg.agent)}
     info = task_info(task)
-    env_kwargs["min_steps_per_house"] = cfg.house_steps  # houses kept for cfg.house_steps steps (habitat)
-    if info.has_goal:
-        env_kwargs["episodes"] = "random"  # downstream training draws fresh episodes in the train houses
-    else:  # the exploration schedule: STOP as cfg says; the policy's own position if asked
-        env_kwargs["stop_ends_episode"] = cfg.stop_ends_episode
-        env_kwargs["gps_compass"] = cfg.gps_compass
-    envs = make_vector_env(task, cfg.num_envs, seed=distributed.worker_seed(cfg.seed), backend=cfg.backend,
-                           split=split, worker_restarts=cfg.worker_restarts, worker_timeout_s=cfg.worker_timeout_s,
-                           **env_kwargs)
+    envs = make_vector_env(task, cfg.num_envs, seed=distributed.worker_seed(cfg.seed), split=split,
+                           **cfg.vector_kwargs(), **cfg.env_kwargs(info.has_goal))
     try:
         policy = None
         if cls.uses_policy:

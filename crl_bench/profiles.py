@@ -70,6 +70,12 @@ class PPOConfig:
         """A copy with some fields changed (unknown field names raise)."""
         return dataclasses.replace(self, **changes)
 
+    def vector_kwargs(self) -> dict:
+        """The settings of :func:`crl_bench.envs.vector.make_vector_env` this config holds (the
+        backend and the worker restarts and timeout)."""
+        return {"backend": self.backend, "worker_restarts": self.worker_restarts,
+                "worker_timeout_s": self.worker_timeout_s}
+
     def __post_init__(self):
         restarts = self.worker_restarts
         if isinstance(restarts, bool) or not isinstance(restarts, int) or restarts < 0:
@@ -124,7 +130,7 @@ class PretrainConfig(PPOConfig):
     we normalize rewards by the standard deviation", read as Burda et al.'s return filter);
     ``reward_std``: the running std of the raw rewards (the paper's words taken literally);
     ``rollout_return_var``: the running *variance* of the discounted return with one sample per
-    env per rollout (the authors' code, yilundu/crl, as REFERENCES.md and issue 12 record it)."""
+    env per rollout (the authors' code, yilundu/crl, ``rollout_return_var`` of its PPO trainer)."""
     crl_reward_offset: float = 1.0
     """The constant the CRL reward adds to ``-sim(z1, z2)`` (the paper, l. 268: "we further add a
     constant of 1 to all rewards"; the authors' code, yilundu/crl: 1.2). The reward is divided by a
@@ -132,20 +138,18 @@ class PretrainConfig(PPOConfig):
     crl_reward_pairs: int = 1
     """Pairs of augmented views the CRL reward of a frame is averaged over (1: the paper's
     ``r = -sim(x1, x2)`` of one pair, as the authors' code). K > 1 is a variance-reduction variant,
-    not the paper's: one pair's reward is mostly augmentation noise (its std across draws is
-    1.5-1.6x its std across frames at ``small``)."""
+    not the paper's: one pair's reward is mostly augmentation noise (docs/decisions.md)."""
     reward_shuffle: bool = False
     """Ablation control: permute the normalised intrinsic rewards within each rollout before PPO
     sees them (same distribution, no content). Never on in a real run."""
-    # --- schedule of the exploration (issue 12)
-    house_steps: int = 10_000
+    # --- schedule of the exploration
+    min_steps_per_house: int = 10_000
     """Steps an env spends in a house before it loads another; the episodes in between start at new
     random poses of the same house, so places are revisited and can become familiar (habitat-lab's
     ``ENVIRONMENT.ITERATOR_OPTIONS.MAX_SCENE_REPEAT_STEPS: 10000``, which the authors' habitat fork
-    keeps; the paper is silent). 0: a new house every episode (crl-bench before issue 12). Also the
-    house schedule of the ``pointnav`` method's PointNav training (habitat applies the setting to
-    every task; before, that method loaded a new house on every episode, ~16 s an update at
-    ``small`` once its episodes shortened to ~10 steps)."""
+    keeps; the paper is silent). 0: a new house every episode. Also the house schedule of the
+    ``pointnav`` method's PointNav training (habitat applies the setting to every task). The same
+    knob as :attr:`DownstreamConfig.min_steps_per_house` and the env's ``min_steps_per_house``."""
     agent: str = "habitat_objectnav"
     """The embodiment pretraining explores with (``crl_bench.embodiment.AGENTS``):
     ``habitat_objectnav``, the downstream tasks' agent (habitat's ObjectNav MP3D config: hfov 79,
@@ -162,20 +166,18 @@ class PretrainConfig(PPOConfig):
     goal it is not rewarded for); this is its goal-free counterpart."""
     stop_ends_episode: bool = True
     """STOP ends an exploration episode (the authors pretrain inside habitat's PointNav, where STOP
-    ends it; the paper is silent). False: STOP is a no-op that keeps the view (before issue 12)."""
+    ends it; the paper is silent). False: STOP is a no-op that keeps the view."""
     rep_sampling: str = "disjoint"
     """How the representation updates draw frames from the rollout: ``disjoint``: the rollout is
     shuffled and cut into disjoint batches of ``rep_batch_size`` (reshuffled when used up), as PPO's
     minibatches (the paper, l. 271: "we optimize both pi and M using collected minibatches of data
     from PPO"; the authors' code slices the whole rollout); ``replacement``: each batch drawn with
-    replacement (crl-bench before issue 12)."""
+    replacement."""
     diagnostics: bool = True
     """Log exploration diagnostics per update (``crl_bench.diagnostics``): action shares, frames
     unchanged, blocked moves, pitch at its limit, the CRL reward of the method's SimCLR model on the
-    rollout and on a fixed set of held-out frames, pixel diversity. Not free: at ``small`` the
-    CRL-reward columns cost ~0.5 s an update for crl (held-out frames, 4 draws x 64) and ~1 s for
-    random (also a pass over the rollout), 0.67x of its 5 representation updates (measured side by
-    side, one torch thread); the training itself does not read them."""
+    rollout and on a fixed set of held-out frames, pixel diversity. Not free (their cost:
+    BENCHMARKS.md); the training itself does not read them."""
     overlap_representation: bool = True
     """Run each update's representation step (the method's representation update, then the
     diagnostics' CRL-reward columns) in a second thread beside the next policy update and
@@ -184,13 +186,11 @@ class PretrainConfig(PPOConfig):
     method's own generator, and the next rollout's reward waits for it, so ``metrics.csv`` is the
     same as with False, timing columns aside (tested). Only for methods whose reward is computed per
     rollout (crl, atc) or without a policy (random), and not under torchrun; checkpoint updates
-    run in sequence. False: in sequence (crl-bench before the change). On the 2-core CPU it gains
-    nothing (BENCHMARKS.md section 12b: the two threads contend for the cores); it can only help
-    where a core is idle."""
+    run in sequence. False: in sequence. It helps only where a core is idle (BENCHMARKS.md)."""
     normalize_advantages: bool = False
     """Standardise the advantages of each minibatch. Pretraining: off (every config of the authors'
     code sets ``use_normalized_advantage: False``; the paper is silent): standardising a noisy
-    intrinsic reward's advantages scales its noise to unit size (issue 12)."""
+    intrinsic reward's advantages scales its noise to unit size."""
     # --- baselines
     counts_beta: float = 0.01
     """Count bonus scale beta / sqrt(n) (Tang et al. 2017)."""
@@ -218,6 +218,20 @@ class PretrainConfig(PPOConfig):
     extra: dict = field(default_factory=dict)
     """Free-form notes stored in the manifest."""
 
+    def env_kwargs(self, has_goal: bool) -> dict:
+        """The ``gym.make`` settings of the envs a pretraining run explores (``has_goal``: the task
+        has a goal, as the ``pointnav`` method's does: random training episodes in its houses; else
+        the exploration schedule: STOP as :attr:`stop_ends_episode`, GPS+compass as asked)."""
+        from crl_bench.embodiment import agent_config
+
+        out = {"max_episode_steps": self.max_episode_steps, "image_size": self.image_size,
+               "agent_config": agent_config(self.agent), "min_steps_per_house": self.min_steps_per_house}
+        if has_goal:
+            out["episodes"] = "random"
+        else:
+            out.update(stop_ends_episode=self.stop_ends_episode, gps_compass=self.gps_compass)
+        return out
+
     def __post_init__(self):
         super().__post_init__()
         for name, valid in (("reward_norm_stat", REWARD_NORM_STATS), ("rep_sampling", REP_SAMPLING)):
@@ -229,8 +243,8 @@ class PretrainConfig(PPOConfig):
         from crl_bench.embodiment import agent_config
 
         agent_config(self.agent)  # a named error for an unknown agent
-        if not isinstance(self.house_steps, int) or self.house_steps < 0:
-            raise ValueError(f"house_steps must be an int >= 0, got {self.house_steps!r}")
+        if not isinstance(self.min_steps_per_house, int) or self.min_steps_per_house < 0:
+            raise ValueError(f"min_steps_per_house must be an int >= 0, got {self.min_steps_per_house!r}")
         if (self.lpips_vgg_weights is None) != (self.lpips_lin_weights is None):
             raise ValueError("LPIPS needs both lpips_vgg_weights and lpips_lin_weights (or neither)")
         for name in ("lpips_vgg_weights", "lpips_lin_weights"):
@@ -263,9 +277,7 @@ PROFILES: dict[str, PretrainConfig] = {
     "paper": PretrainConfig(),
 }
 """The scale profiles: ``smoke`` (seconds, tests), ``small`` (a 2-core CPU), ``medium`` (``small``
-trained twice as long, 704 updates: issue 12's fallback when 90k frames shows no ordering; a crl
-run is estimated at ~45 min alone on the 2-core CPU, from ``small``'s ~23 min, and took 81-89 min
-beside other work, ``baselines/pretrain_medium/``; counts and atc take longer), ``paper`` (GPUs)."""
+trained twice as long, 704 updates; times: ``baselines/pretrain_medium/``), ``paper`` (GPUs)."""
 
 
 def parse_overrides(config_cls, items) -> dict:
@@ -348,7 +360,7 @@ class DownstreamConfig(PPOConfig):
     feature (the paper's text: features of the final average pool), or ``spatial``, its last spatial
     map flattened (the CRL authors' downstream code: a linear layer over the backbone's map)."""
     # PPO settings of the downstream agents where the paper is silent: the CRL authors' downstream
-    # configs (issue 12). The paper's text gives lr, clip, entropy, gamma, tau, rollout and epochs.
+    # configs. The paper's text gives lr, clip, entropy, gamma, tau, rollout and epochs.
     num_minibatches: int = 4
     """Minibatches per epoch (the authors' downstream configs: 4; the paper is silent)."""
     max_grad_norm: float = 0.2
@@ -356,6 +368,14 @@ class DownstreamConfig(PPOConfig):
     normalize_advantages: bool = False
     """Standardise advantages per minibatch (the authors' configs: ``use_normalized_advantage:
     False``; the paper is silent)."""
+
+
+    def env_kwargs(self) -> dict:
+        """The ``gym.make`` settings of the training envs (random episodes in the ``train`` houses;
+        None values: the task's own)."""
+        return {"episodes": "random", "image_size": self.image_size, "max_episode_steps": self.max_episode_steps,
+                "episodes_per_house": self.episodes_per_house, "min_steps_per_house": self.min_steps_per_house,
+                "slack_reward": self.slack_reward, "distance_range": self.train_distance}
 
 
 TASK_OVERRIDES: dict[str, dict] = {
@@ -418,9 +438,7 @@ cached walks, ``first_iteration_all``), the next two adding 100 live episodes ea
 (:data:`IL_LEARNER_OVERRIDES`; VLN-CE: 10 of 5000; 60 in every iteration, the first included, trained
 crl's seed 0 on 180 episodes in all, to SPL 0 on both splits). BC, and DAgger's iteration 0, encode the
 sweep's cached oracle walks (:mod:`crl_bench.il.walks`, ``<out>/il_walks``) instead of walking
-them: rendering InstructionNav's 1000 walks (48,613 frames, 574 MB) took ~7 min of wall time, once
-per sweep and task (2026-12-17, 2-core CPU, nothing else running). Each cell's time:
-``baselines/instruction_small/README.md``. ``paper`` is VLN-CE's settings
+them, once per sweep and task. Times: ``baselines/instruction_small/README.md``. ``paper`` is VLN-CE's settings
 (:class:`crl_bench.il.config.ILConfig`'s defaults)."""
 IL_LEARNER_OVERRIDES: dict[str, dict[str, dict]] = {
     "small": {"dagger": {"episodes_per_iteration": 100, "first_iteration_all": True}},
@@ -443,13 +461,19 @@ def get_il_profile(name: str, task: str, learner: str = "bc", **overrides) -> IL
 
 
 VARIANT_FIELDS = ("reward_norm_stat", "crl_reward_pairs", "crl_reward_offset", "agent", "gps_compass",
-                  "reward_shuffle", "stop_ends_episode", "house_steps")
+                  "reward_shuffle", "stop_ends_episode", "min_steps_per_house")
 """Config fields whose non-default value names a run's variant in its label (``crl [crl_reward_pairs=8]``)."""
+
+
+OLD_FIELDS = {"house_steps": "min_steps_per_house"}
+"""Config fields of older runs under their current names."""
 
 
 def run_label(config: dict) -> str:
     """A run's label: its method, and each :data:`VARIANT_FIELDS` value that differs from
-    :class:`PretrainConfig`'s default (fields an older run lacks count as default)."""
+    :class:`PretrainConfig`'s default (fields an older run lacks count as default; older names:
+    :data:`OLD_FIELDS`)."""
+    config = {OLD_FIELDS.get(k, k): v for k, v in config.items()}
     defaults = {f.name: f.default for f in dataclasses.fields(PretrainConfig)}
     changed = [f"{k}={config[k]}" for k in VARIANT_FIELDS if k in config and k in defaults and config[k] != defaults[k]]
     method = config.get("method", "?")

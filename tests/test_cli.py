@@ -77,7 +77,7 @@ def test_every_config_field_is_a_flag_with_its_docstring():
 
     flags = {f.name for f in dataclasses.fields(PretrainFlags)}
     assert flags == {f.name for f in dataclasses.fields(PretrainConfig)} - {"extra"}
-    assert field_docs(PretrainConfig)["house_steps"].startswith("Steps an env spends in a house")
+    assert field_docs(PretrainConfig)["min_steps_per_house"].startswith("Steps an env spends in a house")
     assert expand_bool_flags(["pretrain", "--wandb", "--no-diagnostics", "--seed", "1"], {"--wandb", "--diagnostics"}) \
         == ["pretrain", "--wandb", "True", "--diagnostics", "False", "--seed", "1"]
 
@@ -89,12 +89,12 @@ def test_pretrain_flags_override_only_what_is_given(monkeypatch):
     seen = {}
     monkeypatch.setattr(crl_bench.pretrain, "run_pretraining",
                         lambda cfg, out, **kw: seen.update(cfg=cfg, out=out) or {})
-    assert main(["pretrain", "--profile", "smoke", "--method", "rnd", "--house-steps", "7", "--wandb",
+    assert main(["pretrain", "--profile", "smoke", "--method", "rnd", "--min-steps-per-house", "7", "--wandb",
                  "--no-stop-ends-episode", "--set", "rep_updates=3"]) == 0
     cfg, smoke = seen["cfg"], get_profile("smoke")
-    got = (cfg.method, cfg.house_steps, cfg.wandb, cfg.stop_ends_episode, cfg.rep_updates)
+    got = (cfg.method, cfg.min_steps_per_house, cfg.wandb, cfg.stop_ends_episode, cfg.rep_updates)
     assert got == ("rnd", 7, True, False, 3)
-    assert cfg.replace(method="crl", house_steps=smoke.house_steps, wandb=False, stop_ends_episode=True,
+    assert cfg.replace(method="crl", min_steps_per_house=smoke.min_steps_per_house, wandb=False, stop_ends_episode=True,
                        rep_updates=smoke.rep_updates) == smoke  # nothing else moved from the profile
     assert str(seen["out"]).endswith("rnd-smoke-s0")
     assert main(["pretrain", "--method", "nope"]) == 2
@@ -105,7 +105,7 @@ def test_run_takes_pretrain_and_downstream_fields(monkeypatch):
 
     seen = {}
     monkeypatch.setattr(crl_bench.harness.run, "run", lambda *a, **kw: seen.update(kw) or "table")
-    assert main(["run", "--profile", "smoke", "--downstream.lr", "1e-4", "--pretrain.house-steps", "3",
+    assert main(["run", "--profile", "smoke", "--downstream.lr", "1e-4", "--pretrain.min-steps-per-house", "3",
                  "--downstream.normalize-advantages"]) == 0
-    assert seen["pretrain_overrides"] == {"house_steps": 3}
+    assert seen["pretrain_overrides"] == {"min_steps_per_house": 3}
     assert seen["downstream_overrides"] == {"lr": 1e-4, "normalize_advantages": True}

@@ -7,7 +7,7 @@ set -uo pipefail
 OUT=${1:-runs/pretrain_ablation}
 HERE=$(dirname "$0")
 declare -A SETS=(
-  [new_house_every_episode]="house_steps=0"
+  [new_house_every_episode]="min_steps_per_house=0"
   [stop_is_noop]="stop_ends_episode=false"
   [batches_with_replacement]="rep_sampling=replacement"
   [advantages_normalised]="normalize_advantages=true"

@@ -3,7 +3,7 @@
 # JOBS at a time (default 2, one torch thread each: the learner holds one core, its env workers
 # mostly wait), a new run starting as soon as one ends. Each run resumes from its checkpoint if
 # it exists; a finished run is skipped. Wall time per run (this invocation) in OUT/wall.txt.
-# Usage: bash baselines/pretrain_small/study.sh OUT "crl random" "0 1 2" [crl-bench pretrain flags, e.g. --set house_steps=0]
+# Usage: bash baselines/pretrain_small/study.sh OUT "crl random" "0 1 2" [crl-bench pretrain flags, e.g. --set min_steps_per_house=0]
 # PROFILE=medium runs the `medium` profile (default small); NICE=N runs each at that nice level.
 set -uo pipefail
 OUT=${1:-runs/pretrain_study}; METHODS=${2:-"crl random"}; SEEDS=${3:-"0 1 2"}; shift 3 || true

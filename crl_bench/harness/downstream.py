@@ -110,12 +110,8 @@ def run_cell(cfg: DownstreamConfig, encoder_dir: Path | None, cell_dir: Path, pr
     policy = build_policy(cfg, encoder_dir).to(device)
     policy_path = cell_dir / "policy.safetensors"
     if not policy_path.exists():
-        env_kwargs = {"episodes": "random", "image_size": cfg.image_size, "max_episode_steps": cfg.max_episode_steps,
-                      "episodes_per_house": cfg.episodes_per_house, "min_steps_per_house": cfg.min_steps_per_house,
-                      "slack_reward": cfg.slack_reward, "distance_range": cfg.train_distance}  # None: the task's
-        envs = make_vector_env(cfg.task, cfg.num_envs, seed=distributed.worker_seed(cfg.seed), backend=cfg.backend,
-                               split="train", worker_restarts=cfg.worker_restarts,
-                               worker_timeout_s=cfg.worker_timeout_s, **env_kwargs)
+        envs = make_vector_env(cfg.task, cfg.num_envs, seed=distributed.worker_seed(cfg.seed), split="train",
+                               **cfg.vector_kwargs(), **cfg.env_kwargs())
         try:
             PPOTrainer(cfg, envs, policy, cell_dir, label=f"{cfg.method} {envs.task}", device=device).train(
                 resume=True, progress=progress)

@@ -1,6 +1,6 @@
 """CRL-Explore-v0's pretraining options (issue 12) and the diagnostics every task reports, on real
 rendered envs: STOP ends an episode only when asked, blocked moves and the pitch limit show in the
-info, and pretraining keeps a house for ``house_steps`` steps."""
+info, and pretraining keeps a house for ``min_steps_per_house`` steps."""
 
 from __future__ import annotations
 
@@ -53,7 +53,7 @@ def test_blocked_and_pitch_limit_are_reported():
         env.close()
 
 
-def test_pretraining_keeps_a_house_for_house_steps():
+def test_pretraining_keeps_a_house_for_min_steps_per_house():
     kwargs = dict(max_episode_steps=6, image_size=32, stop_ends_episode=True)
     for steps, expect_same in ((30, True), (0, False)):
         envs = make_vector_env("explore", 1, seed=0, backend="cpu", split="pretrain",
