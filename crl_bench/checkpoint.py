@@ -207,7 +207,8 @@ def _check_manifest(manifest: Any, mpath: Path) -> None:
 
 
 def load_encoder(path_dir: str | os.PathLike, device: str | torch.device = "cpu") -> tuple[Encoder, dict]:
-    """Load and validate an encoder checkpoint directory; returns ``(encoder in eval mode, manifest)``.
+    """Load and validate an encoder checkpoint directory (or an ONNX encoder file,
+    :mod:`crl_bench.models.onnx_encoder`); returns ``(encoder in eval mode, manifest)``.
 
     Raises:
         CheckpointError: missing file; manifest not JSON, missing a field or with a bad value;
@@ -216,6 +217,14 @@ def load_encoder(path_dir: str | os.PathLike, device: str | torch.device = "cpu"
             manifest. The message names the file and the first problem found.
     """
     path_dir = Path(path_dir)
+    if path_dir.suffix == ".onnx" and path_dir.is_file():  # an encoder of any architecture (models/onnx_encoder.py)
+        from crl_bench.models.onnx_encoder import OnnxEncoder, OnnxEncoderError
+
+        try:
+            encoder = OnnxEncoder(path_dir)
+        except OnnxEncoderError as e:
+            raise CheckpointError(str(e)) from None
+        return encoder.eval(), encoder.manifest()
     mpath, tpath = path_dir / MANIFEST_FILE, path_dir / ENCODER_FILE
     for p in (mpath, tpath):
         if not p.is_file():

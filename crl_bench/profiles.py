@@ -177,7 +177,7 @@ class PretrainConfig(PPOConfig):
     """Log exploration diagnostics per update (``crl_bench.diagnostics``): action shares, frames
     unchanged, blocked moves, pitch at its limit, the CRL reward of the method's SimCLR model on the
     rollout and on a fixed set of held-out frames, pixel diversity. Not free (their cost:
-    BENCHMARKS.md); the training itself does not read them."""
+    docs/decisions.md); the training itself does not read them."""
     overlap_representation: bool = True
     """Run each update's representation step (the method's representation update, then the
     diagnostics' CRL-reward columns) in a second thread beside the next policy update and

@@ -24,9 +24,10 @@ def leaderboard(action: Annotated[Literal["check", "submit", "show", "remove", "
     """The leaderboard: validate, evaluate and rank submitted encoders (no submitted code runs).
 
     Args:
-        action: check DIR (validation only, seconds); submit DIR --name NAME (validate, evaluate,
-            store); show (the ranked table); remove ID; page --out DIR (index.html + leaderboard.md).
-        target: the encoder directory (check, submit) or the row id (remove).
+        action: check DIR|FILE.onnx (validation only, seconds); submit DIR|FILE.onnx --name NAME
+            (validate, evaluate, store); show (the ranked table); remove ID; page --out DIR
+            (index.html + leaderboard.md).
+        target: the encoder directory or ONNX file (check, submit) or the row id (remove).
         name: the submission's name (submit).
         suite: the evaluation suite (small, smoke).
         db: the SQLite database.
@@ -39,7 +40,8 @@ def leaderboard(action: Annotated[Literal["check", "submit", "show", "remove", "
         from crl_bench.leaderboard.validate import check
 
         if target is None:
-            raise ValueError(f"leaderboard {action} needs the encoder directory: crl-bench leaderboard {action} DIR")
+            raise ValueError(f"leaderboard {action} needs the encoder directory or .onnx file: crl-bench leaderboard "
+                             f"{action} DIR")
         sub = check(target, input_sizes=(s.input_size,))
         print(f"ok: {sub.architecture}, {sub.input_size} px, sha256 {sub.sha256[:16]}")
         if action == "check":

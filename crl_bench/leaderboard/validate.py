@@ -1,11 +1,14 @@
 """Checks of a submission, before any evaluation: each failure a :class:`SubmissionError` naming the
-problem and the fix. Only weights are read (safetensors, never pickle); no submitted code runs."""
+problem and the fix. Only weights are read (safetensors, never pickle) or an ONNX graph of standard
+operators run by onnxruntime; no submitted code runs."""
 
 from __future__ import annotations
 
 import hashlib
 from dataclasses import dataclass
 from pathlib import Path
+
+import torch
 
 from crl_bench.checkpoint import ENCODER_FILE, MANIFEST_FILE, CheckpointError, load_encoder
 
@@ -33,12 +36,15 @@ class Submission:
 
 
 def check(path: str | Path, input_sizes: tuple[int, ...] | None = None) -> Submission:
-    """Validate an encoder directory (``encoder.safetensors`` + ``manifest.json``); with
+    """Validate an encoder directory (``encoder.safetensors`` + ``manifest.json`` of a registered
+    architecture) or an ONNX encoder file of any architecture (:func:`check_onnx_submission`); with
     ``input_sizes``, its input size must be one of them (what the suite renders)."""
     path = Path(path)
+    if path.suffix == ".onnx":
+        return check_onnx_submission(path, input_sizes)
     if not path.is_dir():
         raise SubmissionError(f"{path} is not a directory; submit the directory holding {ENCODER_FILE} and "
-                              f"{MANIFEST_FILE} (crl_bench.checkpoint.save_encoder writes it)")
+                              f"{MANIFEST_FILE} (crl_bench.checkpoint.save_encoder writes it), or one .onnx file")
     weights, manifest = path / ENCODER_FILE, path / MANIFEST_FILE
     for f in (weights, manifest):
         if not f.is_file():
@@ -62,3 +68,30 @@ def check(path: str | Path, input_sizes: tuple[int, ...] | None = None) -> Submi
                               f"({', '.join(map(str, input_sizes))}); train or export the encoder at that size")
     sha = hashlib.sha256(weights.read_bytes()).hexdigest()
     return Submission(path, sha, str(meta["architecture"]), int(meta["input_size"]), meta)
+
+
+def check_onnx_submission(path: Path, input_sizes: tuple[int, ...] | None = None) -> Submission:
+    """Validate an ONNX encoder file (:func:`crl_bench.models.onnx_encoder.check_onnx`: one file, no
+    external data, default-domain operators, an accepted opset, ``(B, 3, S, S)`` in, ``(B, D)`` out),
+    then run it once on a probe batch: finite features of the declared size."""
+    from crl_bench.models.onnx_encoder import OnnxEncoder, OnnxEncoderError, check_onnx
+
+    try:
+        info = check_onnx(path)
+    except OnnxEncoderError as e:
+        raise SubmissionError(f"invalid submission: {e}") from None
+    if input_sizes is not None and info.input_size not in input_sizes:
+        raise SubmissionError(f"{path}: input size {info.input_size} is not one the suite renders "
+                              f"({', '.join(map(str, input_sizes))}); export the encoder at that size")
+    try:
+        encoder = OnnxEncoder(path)
+        probe = torch.rand(2, 3, info.input_size, info.input_size, generator=torch.Generator().manual_seed(0))
+        feats = encoder(probe)
+    except OnnxEncoderError as e:
+        raise SubmissionError(f"invalid submission: {e}") from None
+    except Exception as e:  # noqa: BLE001  (onnxruntime's own errors: a graph it cannot run)
+        raise SubmissionError(f"invalid submission: onnxruntime cannot run {path} ({type(e).__name__}: {e}); "
+                              "check the export with onnx.checker.check_model and onnxruntime") from None
+    if not torch.isfinite(feats).all():
+        raise SubmissionError(f"invalid submission: {path} gives non-finite features on images in [0, 1]")
+    return Submission(path, info.sha256, "onnx", info.input_size, encoder.manifest())

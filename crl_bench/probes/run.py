@@ -33,12 +33,15 @@ class ProbeError(ValueError):
 
 
 def resolve_encoder_dir(path: str | Path) -> Path:
-    """The checkpoint directory of ``path`` (itself, or ``path/encoder``)."""
+    """The checkpoint directory of ``path`` (itself, or ``path/encoder``), or an ONNX encoder file."""
     path = Path(path)
+    if path.suffix == ".onnx" and path.is_file():
+        return path
     for cand in (path, path / "encoder"):
         if (cand / MANIFEST_FILE).is_file():
             return cand
-    raise ProbeError(f"{path} is not an encoder checkpoint (no {MANIFEST_FILE} in it or in {path / 'encoder'})")
+    raise ProbeError(f"{path} is not an encoder checkpoint (no {MANIFEST_FILE} in it or in {path / 'encoder'}) "
+                     "nor an .onnx encoder file")
 
 
 def random_init_encoder(architecture: str, input_size: int, seed: int):

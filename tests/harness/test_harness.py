@@ -143,11 +143,11 @@ def test_scratch_is_not_frozen():
 def test_explore_run_reports_coverage(tmp_path):
     table = run(["random"], ["explore"], profile="smoke", out=tmp_path, progress=False)
     header = table.splitlines()[0]
-    assert "explore Coverage" in header and "SPL" not in header
+    assert "explore Tiles" in header and "explore SeenShare" in header and "SPL" not in header
     cell_dir = tmp_path / "cells" / "random" / "explore" / "seed0"
     cell = json.loads((cell_dir / "cell.json").read_text())
     assert cell["endpoint_tiles"] >= 1 and "spl" not in cell
     records = [json.loads(line) for line in open(cell_dir / "episodes.jsonl")]
-    for r in records:  # a 30-step episode visits at most 1 + 30 * 3 tiles (0.25 m steps, 0.1 m tiles)
-        assert 1 <= r["endpoint_tiles"] <= 1 + 3 * r["steps"] and r["spl"] is None
+    for r in records:  # each step's end point adds at most one tile to the start's
+        assert 1 <= r["endpoint_tiles"] <= 1 + r["steps"] and r["spl"] is None
     assert "random" in markdown_table(find_cells([tmp_path / "cells"]))

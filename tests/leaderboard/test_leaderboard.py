@@ -177,3 +177,17 @@ def test_markdown_ranks_best_first(tmp_path):
     assert text.index("| 1 | 2 | b (baseline)") < text.index("| 2 | 1 | a")
     page = write_page(rows, "m", "v1", tmp_path / "p.html").read_text()
     assert page.index('data-id="2"') < page.index('data-id="1"') and "title=" in page
+
+
+def test_an_onnx_encoder_of_any_architecture_lands_a_row(tmp_path, capsys):
+    from crl_bench.models.onnx_encoder import export_onnx
+
+    torch.manual_seed(0)
+    onnx_file = export_onnx(make_encoder("small_cnn", 64), tmp_path / "mine.onnx", 64)
+    db, work = tmp_path / "lb.sqlite", tmp_path / "work"
+    args = ["--suite", "smoke", "--db", str(db), "--work", str(work)]
+    assert main(["leaderboard", "check", str(onnx_file), *args]) == 0
+    assert main(["leaderboard", "submit", str(onnx_file), "--name", "mine", *args]) == 0
+    (row,) = store.rows(db)
+    assert row["architecture"] == "onnx" and 0.0 <= row["metrics"]["pointnav_softspl"] <= 1.0
+    capsys.readouterr()
