@@ -57,9 +57,27 @@ def ranked(rows: list[dict], primary: str) -> list[dict]:
     return sorted(rows, key=lambda r: (primary not in r["metrics"], -float(r["metrics"].get(primary, 0.0)), r["id"]))
 
 
+UNCERTAINTY_NOTE = ("a ± value is the standard error over the seeds; [lo, hi] is a 95% cluster-bootstrap "
+                    "interval (test houses resampled); rows of older suite versions have point estimates only")
+"""What the page and the Markdown say about a cell's uncertainty."""
+
+
 def metric_keys(rows: list[dict]) -> list[str]:
-    """Every metric any row has, sorted."""
-    return sorted({k for r in rows for k in r["metrics"]})
+    """Every metric any row has, sorted (the uncertainty entries, keys starting with ``_``, aside)."""
+    return sorted({k for r in rows for k in r["metrics"] if not k.startswith("_")})
+
+
+def cell_text(metrics: dict, key: str) -> str:
+    """A metric's cell: the value, with its standard error (``± se``) or 95% interval (``[lo, hi]``)
+    where the row has one (``-`` where the row lacks the metric)."""
+    v = metrics.get(key)
+    if v is None:
+        return "-"
+    lohi = metrics.get("_interval95", {}).get(key)
+    se = metrics.get("_se", {}).get(key)
+    if lohi is not None:
+        return f"{v:.3f} [{lohi[0]:.3f}, {lohi[1]:.3f}]"
+    return f"{v:.3f} ± {se:.3f}" if se is not None else f"{v:.3f}"
 
 
 def provenance(row: dict) -> dict:
@@ -77,7 +95,7 @@ def table(rows: list[dict], primary: str) -> tuple[list[str], list[tuple[dict, l
         values: list = [n, r["id"], r["name"]]
         for k in keys:
             v = r["metrics"].get(k)
-            texts.append("-" if v is None else f"{v:.3f}")
+            texts.append(cell_text(r["metrics"], k))
             values.append("" if v is None else float(v))
         out.append((r, texts, values))
     return ["rank", "id", "name", *keys], out
@@ -86,7 +104,7 @@ def table(rows: list[dict], primary: str) -> tuple[list[str], list[tuple[dict, l
 def markdown(rows: list[dict], primary: str, suite_version: str) -> str:
     """The ranked table in Markdown (the page's table), then each row's provenance."""
     header, body = table(rows, primary)
-    lines = [f"Suite {suite_version}; ranked by {primary} (higher is better).", "",
+    lines = [f"Suite {suite_version}; ranked by {primary} (higher is better); {UNCERTAINTY_NOTE}.", "",
              "| " + " | ".join(header) + " |", "|---:|---:|---|" + "---:|" * (len(header) - 3)]
     lines += ["| " + " | ".join(t.replace("|", "\\|") for t in texts) + " |" for _, texts, _ in body]
     if body:
@@ -118,8 +136,8 @@ def html_page(rows: list[dict], primary: str, suite_version: str) -> str:
             f"<title>crl-bench leaderboard, suite {e(suite_version)}</title><style>{_STYLE}</style></head><body>"
             f"<h1>crl-bench leaderboard: suite <span id='suite-version'>{e(suite_version)}</span></h1>"
             f"<p id='suite'>Suite <b>{e(suite_version)}</b>; ranked by <b>{e(primary)}</b> (higher is better); "
-            f"{len(body)} rows. Click a header to sort; hover a name for its provenance, click a row to show it "
-            "below.</p>"
+            f"{len(body)} rows; {e(UNCERTAINTY_NOTE)}. Click a header to sort; hover a name for its provenance, "
+            "click a row to show it below.</p>"
             f"<table id='board'><thead><tr>{head}</tr></thead><tbody>{''.join(trs)}</tbody></table>"
             "<h2>Provenance</h2><pre id='provenance'>(click a row)</pre>"
             f"<script>{_SCRIPT}</script></body></html>\n")

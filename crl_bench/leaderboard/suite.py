@@ -62,6 +62,11 @@ class EvaluationError(NamedError, ValueError):
     """An evaluation that cannot go on as asked (cells of another code version); the message says the fix."""
 
 
+SE_KEY = "_se"
+"""In a row's metrics: ``{metric: standard error over the seeds}`` of the downstream cells."""
+INTERVAL_KEY = "_interval95"
+"""In a row's metrics: ``{metric: [lo, hi]}``, the probes' 95% cluster-bootstrap intervals (test houses)."""
+
 CELL_FILE = "cell.json"
 """What a finished cell (downstream or probe) holds; its presence is what ``evaluate`` skips on."""
 
@@ -94,7 +99,8 @@ def _check_code_version(cell_root: Path, code_version: str, finished: int) -> No
 def evaluate(submission, suite: Suite, work: str | Path, progress: bool = True,
              code_version: str | None = None) -> dict[str, float]:
     """Every metric of ``submission`` (a validated :class:`~crl_bench.leaderboard.validate.Submission`)
-    on ``suite``: ``<task>_<metric>`` means over the seeds, ``probe_<task>`` probe primaries.
+    on ``suite``: ``<task>_<metric>`` means over the seeds (their standard errors under
+    :data:`SE_KEY`), ``probe_<task>`` probe primaries (their 95% intervals under :data:`INTERVAL_KEY`).
 
     Finished cells (see :func:`cell_dirs`) are read back, not run again; an unfinished downstream
     cell resumes from its training checkpoint. Says how many were finished before it starts.
@@ -126,15 +132,21 @@ def _evaluate(submission, suite: Suite, work: Path, cell_root: Path, progress: b
         cfg = get_downstream_profile(suite.profile, task, method="submission", image_size=suite.input_size)
         cells = [run_cell(cfg.replace(seed=s), submission.path, next(todo), progress=progress) for s in suite.seeds]
         for m in metric_keys(task):
-            metrics[f"{task}_{m}"] = mean_se([c[m] for c in cells])["mean"]
+            stats = mean_se([c[m] for c in cells])
+            metrics[f"{task}_{m}"] = stats["mean"]
+            if stats["se"] == stats["se"]:  # more than one seed
+                metrics.setdefault(SE_KEY, {})[f"{task}_{m}"] = stats["se"]
     if suite.probes:
-        metrics.update(_probe(submission, suite, work, next(todo)))
+        probe, intervals = _probe(submission, suite, work, next(todo))
+        metrics.update(probe)
+        metrics[INTERVAL_KEY] = intervals
     return metrics
 
 
 def _probe(submission, suite: Suite, work: Path, cell_dir: Path) -> dict[str, float]:
     from crl_bench.checkpoint import load_encoder
-    from crl_bench.probes.cells import run_probe_cell
+    from crl_bench.probes.cells import load_row, run_probe_cell
+    from crl_bench.probes.report import row_intervals
     from crl_bench.probes.run import ensure_probe_data
     from crl_bench.probes.tasks import PRIMARY
 
@@ -147,4 +159,6 @@ def _probe(submission, suite: Suite, work: Path, cell_dir: Path) -> dict[str, fl
 
     cell = run_probe_cell(cell_dir, "submission", 0, str(submission.path), lambda: load_encoder(submission.path)[0],
                           get_data)
-    return {f"probe_{t}": float(r["metrics"][PRIMARY[t]]) for t, r in cell["results"].items() if t in PRIMARY}
+    intervals = {f"probe_{t}": list(lh) for t, lh in row_intervals(load_row(cell_dir)).items()}
+    return ({f"probe_{t}": float(r["metrics"][PRIMARY[t]]) for t, r in cell["results"].items() if t in PRIMARY},
+            intervals)

@@ -119,6 +119,20 @@ def bootstrap_gaps(rows: list[ProbeRow], n_boot: int = 1000, seed: int = 0,
     return out
 
 
+def row_intervals(row: ProbeRow, n_boot: int = 1000, seed: int = 0) -> dict[str, tuple[float, float]]:
+    """``{task: (lo, hi)}``: the 95% cluster-bootstrap interval of one encoder's primary metric on
+    each task (test houses resampled, the unit :func:`bootstrap_gaps` uses)."""
+    rng = np.random.default_rng(seed)
+    out = {}
+    for task in TASK_ORDER:
+        if task not in row.results:
+            continue
+        res = row.results[task]
+        members = cluster_members(res.groups, res.n_items)
+        out[task] = interval(np.array([res.primary(task, resample_items(members, rng)) for _ in range(n_boot)]))
+    return out
+
+
 def _fmt(agg: dict | None) -> str:
     if agg is None:
         return "-"

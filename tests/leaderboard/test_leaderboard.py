@@ -164,10 +164,20 @@ def test_smoke_submission_from_check_to_a_ranked_row_reproduced(tmp_path, capsys
     parser = _Cells()
     parser.feed((tmp_path / "page" / "index.html").read_text())
     assert sorted(parser.rows) == sorted(str(r["id"]) for r in rows) and "pointnav_softspl" in parser.headers
-    assert get_suite("smoke").version in (tmp_path / "page" / "leaderboard.md").read_text()
+    md = (tmp_path / "page" / "leaderboard.md").read_text()
+    assert get_suite("smoke").version in md
+    se = rows[0]["metrics"]["_se"]["pointnav_softspl"]  # two seeds: their standard error, shown beside the mean
+    assert f"{rows[0]['metrics']['pointnav_softspl']:.3f} ± {se:.3f}" in md and "_se" not in parser.headers
     assert main(["leaderboard", "remove", str(rows[1]["id"]), *args]) == 0
     assert [r["name"] for r in store.rows(db)] == ["random-init"]
     capsys.readouterr()
+
+
+def test_cells_show_their_uncertainty():
+    from crl_bench.leaderboard.page import cell_text
+
+    m = {"a": 0.25, "b": 0.5, "c": 0.125, "_se": {"b": 0.0625}, "_interval95": {"c": [0.0625, 0.25]}}
+    assert [cell_text(m, k) for k in ("a", "b", "c", "d")] == ["0.250", "0.500 ± 0.062", "0.125 [0.062, 0.250]", "-"]
 
 
 def test_markdown_ranks_best_first(tmp_path):

@@ -85,3 +85,22 @@ def test_verdict_says_plainly_when_nothing_separates():
     lines = verdicts(bootstrap_gaps(rows, n_boot=100), ["room_type"])
     assert lines == ["- room_type (balanced_accuracy): no method differs from random-init "
                      "(every 95% interval holds 0)."]
+
+
+def test_a_rows_interval_holds_its_estimate_and_follows_the_houses():
+    import numpy as np
+
+    from crl_bench.probes.report import ProbeRow, row_intervals
+    from crl_bench.probes.tasks import TaskResult
+
+    rng = np.random.default_rng(0)
+    target = rng.integers(0, 3, 200)
+    houses = np.repeat(np.arange(20), 10)
+    noisy = np.where(rng.random(200) < 0.6, target, (target + 1) % 3)
+    row = ProbeRow("m", 0, "src", "small_cnn", {"room_type": TaskResult({}, "class", noisy, target, groups=houses)})
+    lo, hi = row_intervals(row)["room_type"]
+    point = row.results["room_type"].primary("room_type")
+    assert lo < point < hi and 0.0 < hi - lo < 0.5
+    perfect = ProbeRow("m", 0, "src", "small_cnn",
+                       {"room_type": TaskResult({}, "class", target.copy(), target, groups=houses)})
+    assert row_intervals(perfect)["room_type"] == (1.0, 1.0)  # exact: every resample scores every item right
