@@ -29,7 +29,8 @@ def leaderboard(action: Annotated[Literal["check", "submit", "show", "remove", "
             (index.html + leaderboard.md).
         target: the encoder directory or ONNX file (check, submit) or the row id (remove).
         name: the submission's name (submit).
-        suite: the evaluation suite (small, smoke).
+        suite: the evaluation suite (small: probes and InstructionNav imitation; small-rl: the first
+            board's RL cells; smoke, smoke-il: tests).
         db: the SQLite database.
         work: the evaluation's working directory (finished cells are resumed).
         out: the page's directory (page).
@@ -67,8 +68,24 @@ def leaderboard(action: Annotated[Literal["check", "submit", "show", "remove", "
     rows = store.rows(db, s.version)
     if action == "page":
         out.mkdir(parents=True, exist_ok=True)
+        older = _older_versions(db, s)
         (out / "leaderboard.md").write_text(P.markdown(rows, s.primary, s.version))
-        print(f"wrote {P.write_page(rows, s.primary, s.version, out / 'index.html')} and {out / 'leaderboard.md'}")
+        print(f"wrote {P.write_page(rows, s.primary, s.version, out / 'index.html', others=older)} and "
+              f"{out / 'leaderboard.md'}")
+        for version, primary in older.items():  # rows of other suite versions stay on the page, under theirs
+            (out / f"{version}.md").write_text(P.markdown(store.rows(db, version), primary, version))
+            P.write_page(store.rows(db, version), primary, version, out / f"{version}.html")
+            print(f"wrote {out / f'{version}.html'} ({version}'s rows)")
         return 0
     print(P.markdown(rows, s.primary, s.version))
     return 0
+
+
+def _older_versions(db: Path, current) -> dict[str, str]:
+    """``{suite version: its ranking metric}`` of the store's rows of versions other than ``current``'s
+    (a version no suite names any more ranks by the current suite's metric)."""
+    from crl_bench.leaderboard.suite import SUITES
+
+    primary = {x.version: x.primary for x in SUITES.values()}
+    return {v: primary.get(v, current.primary)
+            for v in sorted({r["suite_version"] for r in store.rows(db)} - {current.version})}

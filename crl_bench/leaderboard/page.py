@@ -116,10 +116,13 @@ def markdown(rows: list[dict], primary: str, suite_version: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def html_page(rows: list[dict], primary: str, suite_version: str) -> str:
-    """The page as one self-contained HTML document (inline style and script, nothing fetched)."""
+def html_page(rows: list[dict], primary: str, suite_version: str, others: dict | None = None) -> str:
+    """The page as one self-contained HTML document (inline style and script, nothing fetched);
+    ``others``: suite versions whose rows are on pages of their own (``<version>.html`` beside it)."""
     header, body = table(rows, primary)
     e = html.escape
+    links = ("<h2>Other suite versions</h2><ul id='others'>"
+             + "".join(f"<li><a href='{e(v)}.html'>{e(v)}</a></li>" for v in others) + "</ul>") if others else ""
     head = "".join(f'<th data-key="{e(k)}">{e(k)}</th>' for k in header)
     trs = []
     for r, texts, values in body:
@@ -140,13 +143,14 @@ def html_page(rows: list[dict], primary: str, suite_version: str) -> str:
             "click a row to show it below.</p>"
             f"<table id='board'><thead><tr>{head}</tr></thead><tbody>{''.join(trs)}</tbody></table>"
             "<h2>Provenance</h2><pre id='provenance'>(click a row)</pre>"
-            f"<script>{_SCRIPT}</script></body></html>\n")
+            f"{links}<script>{_SCRIPT}</script></body></html>\n")
 
 
-def write_page(rows: list[dict], primary: str, suite_version: str, path: str | Path) -> Path:
+def write_page(rows: list[dict], primary: str, suite_version: str, path: str | Path,
+               others: dict | None = None) -> Path:
     """Write the HTML page (atomically); returns its path."""
     from crl_bench.checkpoint import atomic_write_bytes
 
     path = Path(path)
-    atomic_write_bytes(path, html_page(rows, primary, suite_version).encode())
+    atomic_write_bytes(path, html_page(rows, primary, suite_version, others).encode())
     return path

@@ -41,14 +41,33 @@ class Suite:
     """The metric the table ranks by (higher is better)."""
     input_size: int
     """The encoders' input size the suite renders."""
+    il_tasks: tuple[str, ...] = ()
+    """Frozen-encoder imitation tasks (behaviour cloning of the oracle's walks,
+    :mod:`crl_bench.harness.imitation`), evaluated on their ``val_seen`` and ``val_unseen`` episodes."""
+    il_seeds: tuple[int, ...] = ()
+    """Imitation seeds per task."""
 
 
 SUITES = {
-    "small": Suite("small", "small-v1", "small", ("objectnav", "imagenav"), (0, 1, 2), True, "probe_objects", 64),
+    "small": Suite("small", "small-v2", "small", (), (), True, "probe_objects", 64,
+                   il_tasks=("instructionnav",), il_seeds=(0, 1, 2)),
+    "small-rl": Suite("small-rl", "small-v1", "small", ("objectnav", "imagenav"), (0, 1, 2), True, "probe_objects",
+                      64),
     "smoke": Suite("smoke", "smoke-v2", "smoke", ("pointnav",), (0, 1), False, "pointnav_softspl", 64),
+    "smoke-il": Suite("smoke-il", "smoke-il-v1", "smoke", (), (), False, "instructionnav_bc_val_unseen_spl", 64,
+                      il_tasks=("instructionnav",), il_seeds=(0, 1)),
 }
-"""The suites by name (``small``: the CPU-scale board; ``smoke``: two PointNav cells, seconds each,
-for tests: two, so that a resumed evaluation has a finished cell to keep and one to run)."""
+"""The suites by name.
+
+- ``small`` (the default, the CPU-scale board): the evaluations that separate baseline encoders at
+  this scale, each beyond 2 combined SE between at least one pair of the ``small`` study's
+  encoders (``baselines/probe_small/``, ``baselines/instruction_small/``; the pairs: README of
+  ``leaderboard/``): the four linear probes (with their 95% intervals) and InstructionNav
+  behaviour cloning on frozen features, seeds 0-2.
+- ``small-rl``: the frozen-encoder ObjectNav and ImageNav RL cells and the probes (the first board,
+  ``small-v1``: its RL cells score success 0 for every encoder at this scale, so they rank nothing).
+- ``smoke``: two PointNav cells, seconds each, for tests (two, so that a resumed evaluation has a
+  finished cell to keep and one to run); ``smoke-il``: two InstructionNav BC cells at ``smoke``."""
 
 
 def get_suite(name: str) -> Suite:
@@ -62,6 +81,8 @@ class EvaluationError(NamedError, ValueError):
     """An evaluation that cannot go on as asked (cells of another code version); the message says the fix."""
 
 
+IL_LEARNER = "bc"
+"""The imitation learner of the suites' imitation cells (behaviour cloning)."""
 SE_KEY = "_se"
 """In a row's metrics: ``{metric: standard error over the seeds}`` of the downstream cells."""
 INTERVAL_KEY = "_interval95"
@@ -73,9 +94,11 @@ CELL_FILE = "cell.json"
 
 def cell_dirs(sha256: str, suite: Suite, work: str | Path) -> list[Path]:
     """The cell directories of the evaluation of the weights ``sha256`` on ``suite`` under ``work``,
-    in the order ``evaluate`` runs them: ``<work>/<sha256>/<version>/<task>/seed<k>``, then ``probe``."""
+    in the order ``evaluate`` runs them: ``<work>/<sha256>/<version>/<task>/seed<k>``, then
+    ``<task>-bc/seed<k>`` (imitation), then ``probe``."""
     root = Path(work) / sha256 / suite.version
     dirs = [root / task / f"seed{s}" for task in suite.tasks for s in suite.seeds]
+    dirs += [root / f"{task}-{IL_LEARNER}" / f"seed{s}" for task in suite.il_tasks for s in suite.il_seeds]
     return dirs + ([root / "probe"] if suite.probes else [])
 
 
@@ -136,11 +159,32 @@ def _evaluate(submission, suite: Suite, work: Path, cell_root: Path, progress: b
             metrics[f"{task}_{m}"] = stats["mean"]
             if stats["se"] == stats["se"]:  # more than one seed
                 metrics.setdefault(SE_KEY, {})[f"{task}_{m}"] = stats["se"]
+    for task in suite.il_tasks:
+        cells = [_imitation(submission, suite, task, s, work, next(todo), progress) for s in suite.il_seeds]
+        for name in cells[0]:
+            stats = mean_se([c[name] for c in cells])
+            metrics[name] = stats["mean"]
+            if stats["se"] == stats["se"]:
+                metrics.setdefault(SE_KEY, {})[name] = stats["se"]
     if suite.probes:
         probe, intervals = _probe(submission, suite, work, next(todo))
         metrics.update(probe)
         metrics[INTERVAL_KEY] = intervals
     return metrics
+
+
+def _imitation(submission, suite: Suite, task: str, seed: int, work: Path, cell_dir: Path,
+               progress: bool) -> dict[str, float]:
+    """One imitation cell: ``{<task>_bc_<split>_<metric>: value}``. The oracle's walks of the task's
+    ``train`` episodes are rendered once into ``<work>/il_walks`` and shared by every submission."""
+    from crl_bench.harness.imitation import run_il_cell
+    from crl_bench.profiles import get_il_profile
+
+    cfg = get_il_profile(suite.profile, task, IL_LEARNER, seed=seed, image_size=suite.input_size)
+    cell = run_il_cell(cfg, "submission", submission.path, cell_dir, submission.architecture, progress=progress,
+                       walks_dir=work / "il_walks")
+    return {f"{task}_{IL_LEARNER}_{split}_{m}": float(v) for split, ms in cell["splits"].items()
+            for m, v in ms.items() if isinstance(v, (int, float))}
 
 
 def _probe(submission, suite: Suite, work: Path, cell_dir: Path) -> dict[str, float]:

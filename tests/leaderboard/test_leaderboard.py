@@ -201,3 +201,21 @@ def test_an_onnx_encoder_of_any_architecture_lands_a_row(tmp_path, capsys):
     (row,) = store.rows(db)
     assert row["architecture"] == "onnx" and 0.0 <= row["metrics"]["pointnav_softspl"] <= 1.0
     capsys.readouterr()
+
+
+def test_an_imitation_suite_ranks_by_its_cells_and_older_versions_keep_their_page(tmp_path, capsys):
+    sub, db, work = encoder_dir(tmp_path / "sub"), tmp_path / "lb.sqlite", tmp_path / "work"
+    assert main(["leaderboard", "submit", str(sub), "--name", "old", "--suite", "smoke", "--db", str(db),
+                 "--work", str(work)]) == 0
+    args = ["--suite", "smoke-il", "--db", str(db), "--work", str(work)]
+    assert main(["leaderboard", "submit", str(sub), "--name", "il", *args]) == 0
+    (row,) = store.rows(db, get_suite("smoke-il").version)
+    spl = row["metrics"]["instructionnav_bc_val_unseen_spl"]
+    assert 0.0 <= spl <= 1.0 and "instructionnav_bc_val_unseen_spl" in row["metrics"]["_se"]  # two seeds
+    assert (work / "il_walks").is_dir()  # the oracle's walks, rendered once for every submission
+    assert main(["leaderboard", "page", *args, "--out", str(tmp_path / "page")]) == 0
+    index = (tmp_path / "page" / "index.html").read_text()
+    old = get_suite("smoke").version
+    assert f"href='{old}.html'" in index and "il" in index
+    assert "old" in (tmp_path / "page" / f"{old}.md").read_text()  # the older version's rows, under it
+    capsys.readouterr()
