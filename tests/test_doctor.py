@@ -24,7 +24,7 @@ def test_doctor_names_the_fix_without_a_renderer():
 
 
 def test_env_without_a_renderer_raises_the_named_error():
-    code = ("import gymnasium as gym, crl_bench.envs\n"
+    code = ("import gymnasium as gym, crl_bench.tasks\n"
             "from crl_bench.doctor import RenderingUnavailableError\n"
             "try:\n    gym.make('CRL-PointNav-v0', split='val')\n"
             "except RenderingUnavailableError as e:\n    print('NAMED', e)\n")

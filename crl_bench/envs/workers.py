@@ -18,6 +18,7 @@ has no public way to replace one of its processes.
 from __future__ import annotations
 
 import faulthandler
+import importlib
 import multiprocessing
 import os
 import signal
@@ -75,9 +76,9 @@ def make_worker_env(env_id: str, env_kwargs: dict, lp_threads: int | None = None
     torch.set_num_threads(1)
     from mani_skill.utils.wrappers.gymnasium import CPUGymWrapper
 
-    from crl_bench.registry import tasks
+    from crl_bench.registry import task_class
 
-    tasks()  # registers the tasks in a fresh process
+    task_class(env_id)  # registers the built-in tasks in a fresh process (a user's: _WorkerEnvFn imports its module)
 
     gc.freeze()  # the worker's own process: nothing imported so far is garbage
     return CPUGymWrapper(gym.make(env_id, num_envs=1, sim_backend="physx_cpu", **env_kwargs))
@@ -126,8 +127,11 @@ class _WorkerEnvFn:
 
     def __init__(self, env_id: str, env_kwargs: dict, lp_threads: int | None = None,
                  build_timeout_s: float | None = None):
+        from crl_bench.registry import task_class
+
         self.env_id, self.env_kwargs, self.parent_pid = env_id, env_kwargs, os.getpid()
         self.lp_threads, self.build_timeout_s = lp_threads, build_timeout_s
+        self.task_module = task_class(env_id).__module__  # imported in the worker: registers a user's task too
 
     def __call__(self) -> gym.Env:
         if os.getpid() == self.parent_pid:
@@ -135,6 +139,7 @@ class _WorkerEnvFn:
         if self.build_timeout_s:  # a worker stuck building its env exits (the parent sees it die) instead of hanging
             faulthandler.dump_traceback_later(self.build_timeout_s, exit=True)
         try:
+            importlib.import_module(self.task_module)
             return make_worker_env(self.env_id, self.env_kwargs, self.lp_threads)
         except Exception as exc:
             return _FailedEnv(exc, *declared_spaces(self.env_id, self.env_kwargs))

@@ -24,8 +24,10 @@ from crl_bench.probes.cells import PROBE_TASK
 from crl_bench.profiles import get_downstream_profile, get_profile
 from crl_bench.rl import distributed
 
-DOWNSTREAM_METHODS = tuple(METHODS) + ("scratch",)
-"""Every pretraining method plus ``scratch``."""
+
+def downstream_methods() -> tuple[str, ...]:
+    """The methods whose encoders a downstream cell can train on (every registered one), and scratch."""
+    return (*METHODS, "scratch")
 
 
 def run_tasks() -> tuple[str, ...]:
@@ -125,7 +127,7 @@ def run(methods: list[str], tasks: list[str], profile: str = "small", seeds: int
     from crl_bench.harness.imitation import IL_CONTROLS
 
     learners = list(learners)
-    methods = expand(methods, DOWNSTREAM_METHODS + IL_CONTROLS, "method", all_means=DOWNSTREAM_METHODS)
+    methods = expand(methods, downstream_methods() + IL_CONTROLS, "method", all_means=downstream_methods())
     downstream, il_tasks, probing = split_tasks(tasks, learners)
     if downstream or probing:
         controls = [m for m in methods if m in IL_CONTROLS]

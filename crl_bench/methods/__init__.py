@@ -1,4 +1,6 @@
-"""Pretraining methods, one registry (tests iterate over it).
+"""Pretraining methods, one registry (:data:`METHODS`; tests iterate over it). A method is one file:
+a :class:`~crl_bench.methods.base.Method` subclass under ``@register_method``; importing this package
+registers the built-in ones below, and a user's method registers itself when its file is imported.
 
 | name | exploration | representation |
 |---|---|---|
@@ -14,18 +16,16 @@
 
 from __future__ import annotations
 
-from crl_bench.methods.atc import ATC
-from crl_bench.methods.base import Method
-from crl_bench.methods.counts import Counts
-from crl_bench.methods.crl import CRL, RandomExploration, RandomStopExploration
-from crl_bench.methods.imagenet import ImageNet
-from crl_bench.methods.pointnav import PointNavAgent
-from crl_bench.methods.rnd import RND
+from crl_bench.methods import atc, counts, crl, imagenet, pointnav, rnd  # noqa: F401  (registration)
+from crl_bench.methods.base import METHODS, Method
 
-METHODS: dict[str, type[Method]] = {
-    m.name: m for m in (CRL, RandomExploration, RandomStopExploration, Counts, RND, ATC, ImageNet, PointNavAgent)
-}
-"""Registered pretraining methods by name."""
+TABLE_ORDER = ("crl", "random", "random-stop", "counts", "rnd", "atc", "imagenet", "pointnav")
+"""The built-in methods in the order tables and ``all`` list them (others follow as registered)."""
+_registered = dict(METHODS)
+METHODS.clear()  # the same dict, in table order
+METHODS.update({name: _registered.pop(name) for name in TABLE_ORDER} | _registered)
+
+__all__ = ["METHODS", "Method", "method_class"]
 
 
 def method_class(name: str) -> type[Method]:

@@ -18,7 +18,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from crl_bench.augment import RandomShift, frames_to_float_chw
-from crl_bench.methods.base import fit_steps
+from crl_bench.methods.base import fit_steps, register_method
 from crl_bench.methods.crl import CRL
 from crl_bench.models.encoders import make_encoder
 
@@ -74,6 +74,7 @@ class ATCModel(nn.Module):
                 tb.copy_(b)
 
 
+@register_method
 class ATC(CRL):
     """CRL exploration (its SimCLR model and reward, inherited); ATC representation."""
 

@@ -19,9 +19,22 @@ from crl_bench.models.encoders import Encoder
 from crl_bench.profiles import PretrainConfig
 from crl_bench.rl import distributed
 
+METHODS: dict[str, type[Method]] = {}
+"""Registered pretraining methods by name (:func:`register_method`; ``crl_bench.methods`` imports the
+built-in ones, each from its file)."""
+
+
+def register_method(cls: type[Method]) -> type[Method]:
+    """Class decorator: register a :class:`Method` subclass under its ``name`` (a new method is one
+    file with such a class; ValueError for a name taken by another class)."""
+    if cls.name in METHODS and METHODS[cls.name] is not cls:
+        raise ValueError(f"method name {cls.name!r} is taken by {METHODS[cls.name].__qualname__}")
+    METHODS[cls.name] = cls
+    return cls
+
 
 class Method:
-    """Base class of the pretraining methods (registered in :data:`crl_bench.methods.METHODS`)."""
+    """Base class of the pretraining methods (registered in :data:`METHODS` by :func:`register_method`)."""
 
     name: ClassVar[str] = "base"
     uses_policy: ClassVar[bool] = True

@@ -14,7 +14,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from crl_bench.augment import frames_to_float_chw
-from crl_bench.methods.base import Method, fit_steps
+from crl_bench.methods.base import Method, fit_steps, register_method
 from crl_bench.methods.simclr import SimCLRLearner
 
 
@@ -50,6 +50,7 @@ def count_bonus(counts: torch.Tensor, beta: float) -> torch.Tensor:
     return beta / torch.sqrt(counts.float())
 
 
+@register_method
 class Counts(Method):
     """PPO on a count bonus over SimHash codes of learned binary features; SimCLR representation."""
 

@@ -16,10 +16,11 @@ ending its episode (their ``habitat_baselines/rl/ppo/ppo_trainer.py`` with ``RL.
 from __future__ import annotations
 
 from crl_bench.augment import frames_to_float_chw
-from crl_bench.methods.base import Method
+from crl_bench.methods.base import Method, register_method
 from crl_bench.methods.simclr import SimCLRLearner
 
 
+@register_method
 class CRL(Method):
     """PPO on the contrastive numerator reward; SimCLR on the collected frames."""
 
@@ -49,6 +50,7 @@ class CRL(Method):
         return {"simclr": self.simclr.optimizer}
 
 
+@register_method
 class RandomExploration(CRL):
     """Uniformly random actions but STOP; SimCLR on the collected frames (CRL's model, never asked
     for a reward). A walker: its episodes last the step limit, as a learnt explorer's."""
@@ -59,6 +61,7 @@ class RandomExploration(CRL):
     """Whether the random actions include STOP (which ends an exploration episode)."""
 
 
+@register_method
 class RandomStopExploration(RandomExploration):
     """The CRL authors' random agent: uniform over all six actions, STOP ending its episode (module doc)."""
 

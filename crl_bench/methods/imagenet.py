@@ -12,7 +12,7 @@ from pathlib import Path
 
 import torch
 
-from crl_bench.methods.base import Method
+from crl_bench.methods.base import Method, register_method
 from crl_bench.models.encoders import Encoder, make_encoder
 
 
@@ -44,6 +44,7 @@ def load_imagenet_encoder(path: str | Path, image_size: int) -> Encoder:
     return enc.eval()
 
 
+@register_method
 class ImageNet(Method):
     """No exploration: the encoder is ImageNet-pretrained ResNet-50 from a local file."""
 

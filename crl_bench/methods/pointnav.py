@@ -6,9 +6,10 @@ intrinsic reward); the policy's own encoder (``cfg.encoder``, not frozen) is wha
 
 from __future__ import annotations
 
-from crl_bench.methods.base import Method
+from crl_bench.methods.base import Method, register_method
 
 
+@register_method
 class PointNavAgent(Method):
     """Supervised by the PointNav reward; the policy encoder is the representation."""
 

@@ -14,11 +14,12 @@ import torch
 from torch import nn
 
 from crl_bench.augment import frames_to_float_chw
-from crl_bench.methods.base import Method, fit_steps
+from crl_bench.methods.base import Method, fit_steps, register_method
 from crl_bench.models.encoders import make_encoder
 from crl_bench.rl.ppo_math import RunningMeanStd
 
 
+@register_method
 class RND(Method):
     """PPO on normalised RND prediction error; the predictor's encoder is the representation."""
 

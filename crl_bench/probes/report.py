@@ -22,24 +22,23 @@ from pathlib import Path
 import numpy as np
 
 from crl_bench.bootstrap import cluster_members, draw, interval, mean_se, resample_items
-from crl_bench.probes.tasks import PRIMARY, TaskResult
+from crl_bench.probes.tasks import IMAGES_COLUMNS, PRIMARY, PROBES, TaskResult
 
 __all__ = ["FLOOR", "ProbeRow", "aggregate", "bootstrap_gaps", "csv_table", "markdown_table", "results_record",
            "write_report"]
 
 FLOOR = "random-init"
 """Method name of the frozen randomly initialised encoder rows."""
-TASK_ORDER = ("room_type", "objects", "free_space", "same_place", "images")
-COLUMNS = {  # task -> (metric, header)
-    "room_type": [("balanced_accuracy", "room type bal. acc."), ("top1", "room type top-1"),
-                  ("top5", "room type top-5"), ("knn_accuracy", "room type k-NN acc."),
-                  ("balanced_accuracy_objects_in_view", "room type bal. acc., objects in view")],
-    "objects": [("map", "objects mAP"), ("knn_map", "objects k-NN mAP")],
-    "free_space": [("balanced_accuracy", "free space bal. acc."),
-                   ("knn_balanced_accuracy", "free space k-NN bal. acc.")],
-    "same_place": [("recall_at_1", "same place R@1")],
-    "images": [("top1", "images top-1"), ("top5", "images top-5"), ("knn_accuracy", "images k-NN acc.")],
-}
+
+
+def task_order() -> tuple[str, ...]:
+    """The tasks in table order: the registered probe tasks, then a user's image folder."""
+    return (*PROBES, "images")
+
+
+def columns(task: str) -> tuple[tuple[str, str], ...]:
+    """``(metric, header)`` of a task's report columns."""
+    return IMAGES_COLUMNS if task == "images" else PROBES[task].columns
 
 
 @dataclass
@@ -69,7 +68,7 @@ def aggregate(rows: list[ProbeRow]) -> dict[str, dict[str, dict[str, dict]]]:
     out: dict = {}
     for method in _methods(rows):
         mine = [r for r in rows if r.method == method]
-        for task in TASK_ORDER:
+        for task in task_order():
             got = [r.results[task].metrics for r in mine if task in r.results]
             if not got:
                 continue
@@ -91,7 +90,7 @@ def bootstrap_gaps(rows: list[ProbeRow], n_boot: int = 1000, seed: int = 0,
         raise ValueError(f"unit must be house or item, not {unit!r}")
     rng = np.random.default_rng(seed)
     out: dict = {}
-    for task in TASK_ORDER:
+    for task in task_order():
         have = [r for r in rows if task in r.results]
         if not have:
             continue
@@ -124,7 +123,7 @@ def row_intervals(row: ProbeRow, n_boot: int = 1000, seed: int = 0) -> dict[str,
     each task (test houses resampled, the unit :func:`bootstrap_gaps` uses)."""
     rng = np.random.default_rng(seed)
     out = {}
-    for task in TASK_ORDER:
+    for task in task_order():
         if task not in row.results:
             continue
         res = row.results[task]
@@ -141,7 +140,7 @@ def _fmt(agg: dict | None) -> str:
 
 
 def _tasks(agg: dict) -> list[str]:
-    return [t for t in TASK_ORDER if any(t in v for v in agg.values())]
+    return [t for t in task_order() if any(t in v for v in agg.values())]
 
 
 def verdicts(gaps: dict, tasks: list[str]) -> list[str]:
@@ -171,7 +170,7 @@ def markdown_table(rows: list[ProbeRow], gaps: dict, chance: dict | None = None)
     """The probe table, the gap table and the verdicts as Markdown."""
     agg = aggregate(rows)
     tasks = _tasks(agg)
-    cols = [(t, m, h) for t in tasks for m, h in COLUMNS[t]]
+    cols = [(t, m, h) for t in tasks for m, h in columns(t)]
     lines = ["| method | encoders | " + " | ".join(h for _, _, h in cols) + " |", "|" + "---|" * (len(cols) + 2)]
     for method in _methods(rows):
         n = sum(r.method == method for r in rows)

@@ -14,6 +14,10 @@ Tasks (primary metric first, the one the report's confidence intervals are about
   on cosine similarity of the features (no training);
 * ``images`` - a user's image folder (optional): top-1, top-5, balanced accuracy, k-NN accuracy.
 
+The first four are registered :class:`ProbeTask` s (:data:`PROBES`); a new probe task on the same
+probe data is one file calling :func:`register_probe`, and the report, the tables and the
+leaderboard's probe cell pick it up.
+
 Each result keeps, besides its metrics, what is needed to recompute the primary metric on a
 resample of the test items (:class:`TaskResult`), and the test house of every item (``groups``),
 for the house (cluster) bootstrap of :mod:`crl_bench.probes.report`.
@@ -22,6 +26,7 @@ for the house (cluster) bootstrap of :mod:`crl_bench.probes.report`.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -30,11 +35,10 @@ from crl_bench.probes import labels as L
 from crl_bench.probes import metrics as M
 from crl_bench.probes.linear import LinearProbeConfig, extract_features, fit_linear, knn_scores, place_hits
 
-__all__ = ["PRIMARY", "TaskResult", "chance_levels", "probe_all"]
+__all__ = ["PRIMARY", "PROBES", "ProbeTask", "TaskResult", "chance_levels", "probe_all", "register_probe"]
 
-PRIMARY = {"room_type": "balanced_accuracy", "objects": "map", "free_space": "balanced_accuracy",
-           "same_place": "recall_at_1", "images": "top1"}
-"""The primary metric of each task."""
+PRIMARY = {"images": "top1"}
+"""The primary metric of each task (the registered ones join it: :func:`register_probe`)."""
 
 
 @dataclass
@@ -63,6 +67,35 @@ class TaskResult:
     @property
     def n_items(self) -> int:
         return len(self.pred)
+
+
+@dataclass(frozen=True)
+class ProbeTask:
+    """A probe task: what the report shows and how it scores one encoder's features."""
+
+    name: str
+    primary: str
+    """The metric the confidence intervals and the leaderboard are about (higher is better)."""
+    columns: tuple[tuple[str, str], ...]
+    """``(metric, header)`` of the report table's columns, the primary first."""
+    run: Callable[[dict, dict, LinearProbeConfig], TaskResult]
+    """``(features {set: (N, D)}, the probe data sets, the linear probe settings) -> TaskResult``."""
+    chance: Callable[[dict], float] | None = None
+    """What an uninformed predictor scores on the primary metric, from the probe data sets."""
+
+
+PROBES: dict[str, ProbeTask] = {}
+"""The registered probe tasks, in table order (:func:`register_probe`)."""
+
+
+def register_probe(task: ProbeTask) -> ProbeTask:
+    """Register a probe task (a new probe is one file calling this); its primary metric joins
+    :data:`PRIMARY`. ValueError for a name taken by another task."""
+    if task.name in PROBES and PROBES[task.name] != task:
+        raise ValueError(f"probe task {task.name!r} is registered already")
+    PROBES[task.name] = task
+    PRIMARY[task.name] = task.primary
+    return task
 
 
 def _parts(a: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -105,19 +138,53 @@ def _objects(feats, a, parts, cfg: LinearProbeConfig) -> TaskResult:
     return TaskResult(m, "multilabel", scores, y[test], info, a["house"][test])
 
 
+def _gallery_sizes(place: dict[str, np.ndarray]) -> list[int]:
+    q = np.nonzero(place["role"] == 0)[0]
+    return [int(((place["house"] == place["house"][i]) & (place["role"] > 0)).sum()) for i in q]
+
+
+def _objects_chance(sets) -> float:
+    room = sets["room"]
+    y = room["objects"][room["part"] == 2].astype(bool)
+    cols = y.any(0) & ~y.all(0)
+    return float(y[:, cols].mean()) if cols.any() else float("nan")
+
+
+def _same_place(feats, sets, cfg) -> TaskResult:
+    place = sets["place"]
+    hits = place_hits(feats["place"], place["house"], place["role"], place["pair"])
+    return TaskResult({"recall_at_1": M.recall_at_1(hits)}, "hits", hits, groups=place["house"][place["role"] == 0])
+
+
+for _task in (
+    ProbeTask("room_type", "balanced_accuracy",
+              (("balanced_accuracy", "room type bal. acc."), ("top1", "room type top-1"),
+               ("top5", "room type top-5"), ("knn_accuracy", "room type k-NN acc."),
+               ("balanced_accuracy_objects_in_view", "room type bal. acc., objects in view")),
+              lambda f, s, cfg: _classify(f["room"], s["room"]["room_type"].astype(np.int64), _parts(s["room"]),
+                                          len(L.ROOM_TYPES), cfg, groups=s["room"]["house"],
+                                          subset=s["room"]["objects"].any(1)),
+              lambda s: 1.0 / len(np.unique(s["room"]["room_type"][s["room"]["part"] == 2]))),
+    ProbeTask("objects", "map", (("map", "objects mAP"), ("knn_map", "objects k-NN mAP")),
+              lambda f, s, cfg: _objects(f["room"], s["room"], _parts(s["room"]), cfg), _objects_chance),
+    ProbeTask("free_space", "balanced_accuracy",
+              (("balanced_accuracy", "free space bal. acc."), ("knn_balanced_accuracy", "free space k-NN bal. acc.")),
+              lambda f, s, cfg: _classify(f["free"], s["free"]["free_bin"].astype(np.int64), _parts(s["free"]),
+                                          len(L.FREE_SPACE_NAMES), cfg, top5=False, groups=s["free"]["house"]),
+              lambda s: 1.0 / len(np.unique(s["free"]["free_bin"][s["free"]["part"] == 2]))),
+    ProbeTask("same_place", "recall_at_1", (("recall_at_1", "same place R@1"),), _same_place,
+              lambda s: float(np.mean([1.0 / g for g in gallery])) if (gallery := _gallery_sizes(s["place"]))
+              else float("nan")),
+):
+    register_probe(_task)
+IMAGES_COLUMNS = (("top1", "images top-1"), ("top5", "images top-5"), ("knn_accuracy", "images k-NN acc."))
+"""The report columns of the optional ``images`` task (a user's photo folder)."""
+
+
 def chance_levels(sets: dict[str, dict[str, np.ndarray]]) -> dict[str, float]:
     """What a predictor without information scores on each task's primary metric (mAP: the mean
     positive rate over the evaluated categories; Recall@1: the mean of 1 / gallery size)."""
-    room, free, place = sets["room"], sets["free"], sets["place"]
-    test = room["part"] == 2
-    y = room["objects"][test].astype(bool)
-    cols = y.any(0) & ~y.all(0)
-    q = np.nonzero(place["role"] == 0)[0]
-    gallery = [int(((place["house"] == place["house"][i]) & (place["role"] > 0)).sum()) for i in q]
-    return {"room_type": 1.0 / len(np.unique(room["room_type"][test])),
-            "objects": float(y[:, cols].mean()) if cols.any() else float("nan"),
-            "free_space": 1.0 / len(np.unique(free["free_bin"][free["part"] == 2])),
-            "same_place": float(np.mean([1.0 / g for g in gallery])) if gallery else float("nan")}
+    return {name: t.chance(sets) for name, t in PROBES.items() if t.chance is not None}
 
 
 def probe_all(encoder, sets: dict[str, dict[str, np.ndarray]], folder=None,
@@ -138,15 +205,7 @@ def probe_all(encoder, sets: dict[str, dict[str, np.ndarray]], folder=None,
     feats = {name: extract_features(encoder, s["frames"]) for name, s in sets.items()}
     folder_feats = extract_features(encoder, folder[1]) if folder is not None else None
     t1 = time.perf_counter()
-    room, free, place = sets["room"], sets["free"], sets["place"]
-    out = {"room_type": _classify(feats["room"], room["room_type"].astype(np.int64), _parts(room),
-                                  len(L.ROOM_TYPES), cfg, groups=room["house"], subset=room["objects"].any(1)),
-           "objects": _objects(feats["room"], room, _parts(room), cfg),
-           "free_space": _classify(feats["free"], free["free_bin"].astype(np.int64), _parts(free),
-                                   len(L.FREE_SPACE_NAMES), cfg, top5=False, groups=free["house"])}
-    hits = place_hits(feats["place"], place["house"], place["role"], place["pair"])
-    out["same_place"] = TaskResult({"recall_at_1": M.recall_at_1(hits)}, "hits", hits,
-                                   groups=place["house"][place["role"] == 0])
+    out = {name: task.run(feats, sets, cfg) for name, task in PROBES.items()}
     if folder is not None:
         data = folder[0]
         out["images"] = _classify(folder_feats, data.labels, _parts({"part": data.part}), len(data.classes), cfg)
