@@ -51,6 +51,15 @@ def random_init_encoder(architecture: str, input_size: int, seed: int):
         return make_encoder(architecture, input_size).eval()
 
 
+def _row_label(manifest: dict) -> str:
+    """A probed encoder's row: its method, with the pretraining config's variant fields where they
+    differ from the defaults (``crl [crl_reward_pairs=8]``: :func:`crl_bench.profiles.run_label`)."""
+    from crl_bench.profiles import run_label
+
+    config = manifest.get("config")
+    return run_label({**config, "method": manifest["method"]}) if isinstance(config, dict) else manifest["method"]
+
+
 def _load_all(encoders: list[Path], random_init_seeds: int) -> list[tuple[str, int, str, object]]:
     """(method, seed, source, encoder) of every row; random-init rows per (architecture, size)."""
     if not encoders and random_init_seeds < 1:
@@ -60,7 +69,7 @@ def _load_all(encoders: list[Path], random_init_seeds: int) -> list[tuple[str, i
         d = resolve_encoder_dir(p)
         enc, manifest = load_encoder(d)
         seed = manifest.get("config", {}).get("seed", 0)
-        out.append((manifest["method"], int(seed) if isinstance(seed, int) else 0, str(d), enc))
+        out.append((_row_label(manifest), int(seed) if isinstance(seed, int) else 0, str(d), enc))
     kinds = sorted({(e.architecture, int(e.in_size)) for *_, e in out}) or [("small_cnn", 64)]
     for arch, size in kinds:
         name = FLOOR if len(kinds) == 1 else f"{FLOOR} ({arch}, {size} px)"
