@@ -6,6 +6,7 @@ from __future__ import annotations
 import importlib
 import sys
 import textwrap
+from pathlib import Path
 
 import gymnasium as gym
 import pytest
@@ -74,7 +75,7 @@ def extension(tmp_path, monkeypatch):
         PRIMARY.pop("same_house", None)
 
 
-def test_a_task_a_method_and_a_probe_each_from_one_file(extension, tmp_path, capsys):
+def test_a_task_a_method_and_a_probe_each_from_one_file(extension, tmp_path, capsys, monkeypatch):
     from crl_bench.harness.run import downstream_methods, run_tasks
     from crl_bench.harness.tables import find_cells, markdown_table
 
@@ -88,11 +89,9 @@ def test_a_task_a_method_and_a_probe_each_from_one_file(extension, tmp_path, cap
     assert (out / "encoder" / "manifest.json").is_file()
     assert '"task": "shortexplore"' in (out / "config.json").read_text()
     # the probe table has the new probe's column (the tiny probe data of tests/probes)
-    sys.path.insert(0, str(__import__("pathlib").Path(__file__).parent / "probes"))
-    try:
-        from tiny import tiny_data
-    finally:
-        sys.path.pop(0)
+    monkeypatch.syspath_prepend(str(Path(__file__).parent / "probes"))
+    from tiny import tiny_data
+
     data_dir, _ = tiny_data()
     assert main(["probe", "--encoders", str(out), "--data-dir", str(data_dir), "--out", str(tmp_path / "probe"),
                  "--random-init-seeds", "1", "--bootstrap", "20"]) == 0

@@ -9,7 +9,7 @@ import tyro
 
 from crl_bench.leaderboard import page as P
 from crl_bench.leaderboard import store
-from crl_bench.leaderboard.suite import get_suite
+from crl_bench.leaderboard.suite import SUITES, get_suite
 
 DEFAULT_DB = Path("leaderboard/leaderboard.sqlite")
 """The database of the repository's board."""
@@ -65,27 +65,21 @@ def leaderboard(action: Annotated[Literal["check", "submit", "show", "remove", "
         store.remove(db, int(target))
         print(f"removed {target}")
         return 0
-    rows = store.rows(db, s.version)
     if action == "page":
         out.mkdir(parents=True, exist_ok=True)
-        older = _older_versions(db, s)
+        by_version: dict[str, list[dict]] = {}
+        for r in store.rows(db):
+            by_version.setdefault(r["suite_version"], []).append(r)
+        rows = by_version.pop(s.version, [])
+        primary = {x.version: x.primary for x in SUITES.values()}  # a version no suite names: the current metric
+        older = {v: primary.get(v, s.primary) for v in sorted(by_version)}
         (out / "leaderboard.md").write_text(P.markdown(rows, s.primary, s.version))
         print(f"wrote {P.write_page(rows, s.primary, s.version, out / 'index.html', others=older)} and "
               f"{out / 'leaderboard.md'}")
-        for version, primary in older.items():  # rows of other suite versions stay on the page, under theirs
-            (out / f"{version}.md").write_text(P.markdown(store.rows(db, version), primary, version))
-            P.write_page(store.rows(db, version), primary, version, out / f"{version}.html")
+        for version, metric in older.items():  # rows of other suite versions stay on the page, under theirs
+            (out / f"{version}.md").write_text(P.markdown(by_version[version], metric, version))
+            P.write_page(by_version[version], metric, version, out / f"{version}.html")
             print(f"wrote {out / f'{version}.html'} ({version}'s rows)")
         return 0
-    print(P.markdown(rows, s.primary, s.version))
+    print(P.markdown(store.rows(db, s.version), s.primary, s.version))
     return 0
-
-
-def _older_versions(db: Path, current) -> dict[str, str]:
-    """``{suite version: its ranking metric}`` of the store's rows of versions other than ``current``'s
-    (a version no suite names any more ranks by the current suite's metric)."""
-    from crl_bench.leaderboard.suite import SUITES
-
-    primary = {x.version: x.primary for x in SUITES.values()}
-    return {v: primary.get(v, current.primary)
-            for v in sorted({r["suite_version"] for r in store.rows(db)} - {current.version})}

@@ -154,23 +154,25 @@ def _evaluate(submission, suite: Suite, work: Path, cell_root: Path, progress: b
     for task in suite.tasks:
         cfg = get_downstream_profile(suite.profile, task, method="submission", image_size=suite.input_size)
         cells = [run_cell(cfg.replace(seed=s), submission.path, next(todo), progress=progress) for s in suite.seeds]
-        for m in metric_keys(task):
-            stats = mean_se([c[m] for c in cells])
-            metrics[f"{task}_{m}"] = stats["mean"]
-            if stats["se"] == stats["se"]:  # more than one seed
-                metrics.setdefault(SE_KEY, {})[f"{task}_{m}"] = stats["se"]
+        _add_over_seeds(metrics, [{f"{task}_{m}": c[m] for m in metric_keys(task)} for c in cells])
     for task in suite.il_tasks:
-        cells = [_imitation(submission, suite, task, s, work, next(todo), progress) for s in suite.il_seeds]
-        for name in cells[0]:
-            stats = mean_se([c[name] for c in cells])
-            metrics[name] = stats["mean"]
-            if stats["se"] == stats["se"]:
-                metrics.setdefault(SE_KEY, {})[name] = stats["se"]
+        _add_over_seeds(metrics, [_imitation(submission, suite, task, s, work, next(todo), progress)
+                                  for s in suite.il_seeds])
     if suite.probes:
         probe, intervals = _probe(submission, suite, work, next(todo))
         metrics.update(probe)
         metrics[INTERVAL_KEY] = intervals
     return metrics
+
+
+def _add_over_seeds(metrics: dict, cells: list[dict[str, float]]) -> None:
+    """Add each metric's mean over the cells (seeds) to ``metrics``, its standard error under
+    :data:`SE_KEY` where there are several seeds."""
+    for name in cells[0]:
+        stats = mean_se([c[name] for c in cells])
+        metrics[name] = stats["mean"]
+        if stats["se"] == stats["se"]:  # NaN for one seed
+            metrics.setdefault(SE_KEY, {})[name] = stats["se"]
 
 
 def _imitation(submission, suite: Suite, task: str, seed: int, work: Path, cell_dir: Path,

@@ -74,24 +74,24 @@ def check_onnx_submission(path: Path, input_sizes: tuple[int, ...] | None = None
     """Validate an ONNX encoder file (:func:`crl_bench.models.onnx_encoder.check_onnx`: one file, no
     external data, default-domain operators, an accepted opset, ``(B, 3, S, S)`` in, ``(B, D)`` out),
     then run it once on a probe batch: finite features of the declared size."""
-    from crl_bench.models.onnx_encoder import OnnxEncoder, OnnxEncoderError, check_onnx
+    from crl_bench.models.onnx_encoder import OnnxEncoder, OnnxEncoderError
 
-    try:
-        info = check_onnx(path)
-    except OnnxEncoderError as e:
-        raise SubmissionError(f"invalid submission: {e}") from None
+    def runtime(fn, *args):
+        try:
+            return fn(*args)
+        except OnnxEncoderError as e:
+            raise SubmissionError(f"invalid submission: {e}") from None
+        except Exception as e:  # noqa: BLE001  (onnxruntime's own errors: a graph it cannot load or run)
+            raise SubmissionError(f"invalid submission: onnxruntime cannot run {path} ({type(e).__name__}: {e}); "
+                                  "check the export with onnx.checker.check_model and onnxruntime") from None
+
+    encoder = runtime(OnnxEncoder, path)  # the contract checked (the file parsed once) before the runtime sees it
+    info = encoder.info
     if input_sizes is not None and info.input_size not in input_sizes:
         raise SubmissionError(f"{path}: input size {info.input_size} is not one the suite renders "
                               f"({', '.join(map(str, input_sizes))}); export the encoder at that size")
-    try:
-        encoder = OnnxEncoder(path)
-        probe = torch.rand(2, 3, info.input_size, info.input_size, generator=torch.Generator().manual_seed(0))
-        feats = encoder(probe)
-    except OnnxEncoderError as e:
-        raise SubmissionError(f"invalid submission: {e}") from None
-    except Exception as e:  # noqa: BLE001  (onnxruntime's own errors: a graph it cannot run)
-        raise SubmissionError(f"invalid submission: onnxruntime cannot run {path} ({type(e).__name__}: {e}); "
-                              "check the export with onnx.checker.check_model and onnxruntime") from None
+    probe = torch.rand(2, 3, info.input_size, info.input_size, generator=torch.Generator().manual_seed(0))
+    feats = runtime(encoder, probe)
     if not torch.isfinite(feats).all():
         raise SubmissionError(f"invalid submission: {path} gives non-finite features on images in [0, 1]")
     return Submission(path, info.sha256, "onnx", info.input_size, encoder.manifest())

@@ -85,17 +85,24 @@ def _external(model) -> list[str]:
     return out
 
 
-def check_onnx(path: str | Path, input_size: int | None = None) -> OnnxInfo:
-    """Check an ONNX encoder file against the contract (module docstring) without running it
-    (``input_size``: the side it must take; None: the one its input declares)."""
+def read_onnx(path: str | Path) -> bytes:
+    """The bytes of an ONNX encoder file (a named error for a missing or oversized one)."""
     path = Path(path)
     if not path.is_file():
         raise OnnxEncoderError(f"{path} is not a file; an ONNX encoder is one .onnx file")
     size = path.stat().st_size
     if size > MAX_BYTES:
         raise OnnxEncoderError(f"{path} is {size / 2**20:.0f} MiB, over the {MAX_BYTES // 2**20} MiB limit")
+    return path.read_bytes()
+
+
+def check_onnx(path: str | Path, input_size: int | None = None, blob: bytes | None = None) -> OnnxInfo:
+    """Check an ONNX encoder file against the contract (module docstring) without running it
+    (``input_size``: the side it must take; None: the one its input declares; ``blob``: the file's
+    bytes where the caller has read them, :func:`read_onnx`)."""
+    path = Path(path)
+    blob = read_onnx(path) if blob is None else blob
     onnx = _onnx()
-    blob = path.read_bytes()
     try:
         model = onnx.load_model_from_string(blob)  # parses the protobuf only: no external data is read
     except Exception as e:  # noqa: BLE001  (protobuf raises its own DecodeError)
@@ -177,7 +184,8 @@ class OnnxEncoder(nn.Module):
 
     def __init__(self, path: str | Path, input_size: int | None = None, threads: int = 1):
         super().__init__()
-        self.info = check_onnx(path, input_size)
+        blob = read_onnx(path)
+        self.info = check_onnx(path, input_size, blob)
         try:
             import onnxruntime as ort
         except ImportError:
@@ -185,7 +193,7 @@ class OnnxEncoder(nn.Module):
         opts = ort.SessionOptions()
         opts.intra_op_num_threads = opts.inter_op_num_threads = int(threads)
         # the model's bytes, not its path: nothing is read beside the file
-        self.session = ort.InferenceSession(Path(path).read_bytes(), sess_options=opts,
+        self.session = ort.InferenceSession(blob, sess_options=opts,
                                             providers=["CPUExecutionProvider"])
         self.in_size, self.feature_dim = self.info.input_size, self.info.feature_dim
 

@@ -140,7 +140,7 @@ class PPOTrainer:
         self.checkpoints = Checkpoints(self.run_dir, asdict(cfg))
         self.overlapping = pretraining is not None and pretraining.overlap and self.dist.world_size == 1
         self.lane = RepresentationLane(threaded=False)  # threaded during train() where allowed
-        self._pending = self._bar = self._storage = self._wandb_run = None
+        self._pending = self._bar = self._wandb_run = None
         self._update_start = 0.0
         self._last_arrived: torch.Tensor | None = None
         if policy is not None:
