@@ -141,14 +141,15 @@ def run(method: list[str] = ["crl"], task: list[str] = ["objectnav"],  # noqa: B
         il_walks: the imitation cells' shared cache of the oracle's walks of the train episodes
             (rendered once, encoded by each cell; default <out>/il_walks).
     """
+    from crl_bench.harness.run import Grid
     from crl_bench.harness.run import run as run_grid
     from crl_bench.rl.distributed import context
 
-    table = run_grid(method, task, profile, seeds, encoder, out, freeze=not no_freeze, weights=weights,
-                     image_size=image_size, pretrain_seeds=pretrain_seeds, probe_data=probe_data, videos=video,
-                     wandb=wandb, pretrain_overrides=set_fields(pretrain_config),
-                     downstream_overrides=set_fields(downstream_config), learners=tuple(learner),
-                     il_overrides=set_fields(il_config), il_walks=il_walks)
+    table = run_grid(Grid(method, task, profile, seeds, encoder, out, freeze=not no_freeze, weights=weights,
+                          image_size=image_size, pretrain_seeds=pretrain_seeds, probe_data=probe_data, videos=video,
+                          wandb=wandb, learners=tuple(learner), pretrain_overrides=set_fields(pretrain_config),
+                          downstream_overrides=set_fields(downstream_config), il_overrides=set_fields(il_config),
+                          il_walks=il_walks))
     if context().is_main:  # under torchrun, rank 0 reports
         print(table)
         wrote = ((["results.md", "results.csv", "results.json", "training_curves.png"]

@@ -11,87 +11,21 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from crl_bench.il.config import ILConfig
+from crl_bench.methods.atc import ATCSettings
+from crl_bench.methods.counts import CountsSettings
+from crl_bench.methods.crl import CRLSettings
+from crl_bench.methods.rnd import RNDSettings
+from crl_bench.rl.config import PPOConfig
 
 
 @dataclass(frozen=True)
-class PPOConfig:
-    """PPO with an LSTM policy (habitat's defaults): the fields pretraining and downstream share."""
+class PretrainConfig(ATCSettings, RNDSettings, CountsSettings, CRLSettings, PPOConfig):
+    """Representation pretraining by exploration (``crl-bench pretrain``).
 
-    seed: int = 0
-    """Seed of envs, networks and augmentations."""
-    backend: str = "auto"
-    """Env backend: cpu (processes), gpu (ManiSkill physx_cuda), auto."""
-    image_size: int = 128
-    """RGB observation size (the authors' code; the paper's text says 256)."""
-    hidden_size: int = 512
-    """LSTM hidden size of the policy."""
-    num_minibatches: int = 2
-    """Minibatches per epoch (split over envs: whole sequences for the LSTM)."""
-    lr: float = 2.5e-4
-    """Policy Adam learning rate (the paper's "0.0025" read as habitat's 2.5e-4)."""
-    adam_eps: float = 1e-5
-    """Adam epsilon of the policy optimiser."""
-    gamma: float = 0.99
-    """Discount."""
-    gae_lambda: float = 0.95
-    """GAE lambda (habitat's tau)."""
-    clip_coef: float = 0.2
-    """PPO clip range."""
-    entropy_coef: float = 0.01
-    """Entropy bonus coefficient."""
-    value_coef: float = 0.5
-    """Value loss coefficient."""
-    max_grad_norm: float = 0.5
-    """Gradient norm clip."""
-    normalize_advantages: bool = True
-    """Standardise the advantages of each minibatch (cleanrl; habitat-baselines' configs set
-    ``use_normalized_advantage: False``)."""
-    rollout_steps: int = 128
-    """Steps per env per PPO rollout."""
-    ppo_epochs: int = 4
-    """PPO epochs per rollout."""
-    total_frames: int = 10_000_000
-    """Environment frames collected over the run (over every env and worker)."""
-    checkpoint_every: int = 10
-    """Updates between atomic checkpoints."""
-    device: str = "auto"
-    """Torch device for learning: cpu, cuda, auto."""
-    wandb: bool = False
-    """Also log to wandb (offline mode unless WANDB_MODE is set; ``pip install 'crl-bench[wandb]'``)."""
-    worker_restarts: int = 3
-    """Times the env worker processes (CPU backend, num_envs > 1) are replaced after one dies or hangs,
-    episodes in flight ending truncated; the next failure stops the run with EnvWorkerError, its last
-    checkpoint kept (crl_bench/envs/workers.py)."""
-    worker_timeout_s: float = 600.0
-    """Seconds an env worker may take to build its env or answer a reset, step or call (house loads
-    included) before it counts as hung and is replaced."""
-
-    def replace(self, **changes):
-        """A copy with some fields changed (unknown field names raise)."""
-        return dataclasses.replace(self, **changes)
-
-    def vector_kwargs(self) -> dict:
-        """The settings of :func:`crl_bench.envs.vector.make_vector_env` this config holds (the
-        backend and the worker restarts and timeout)."""
-        return {"backend": self.backend, "worker_restarts": self.worker_restarts,
-                "worker_timeout_s": self.worker_timeout_s}
-
-    def __post_init__(self):
-        restarts = self.worker_restarts
-        if isinstance(restarts, bool) or not isinstance(restarts, int) or restarts < 0:
-            raise ValueError(f"worker_restarts must be an int >= 0, got {self.worker_restarts!r}")
-        if isinstance(self.worker_timeout_s, bool) or not isinstance(self.worker_timeout_s, (int, float)) \
-                or not self.worker_timeout_s > 0:
-            raise ValueError(f"worker_timeout_s must be a number of seconds > 0, got {self.worker_timeout_s!r}")
-        if self.wandb:
-            from crl_bench.tracking import check_wandb
-
-            check_wandb()  # when the config is built, not after the first rollout
-
-
-@dataclass(frozen=True)
-class PretrainConfig(PPOConfig):
-    """Representation pretraining by exploration (``crl-bench pretrain``)."""
+    A method's own fields are defined beside it, in its file, and named with its prefix
+    (:class:`CRLSettings` in ``methods/crl.py``: the CRL reward, which the diagnostics also score on
+    every other method's SimCLR model; :class:`CountsSettings`, :class:`RNDSettings`,
+    :class:`ATCSettings`); the fields below are the shared ones."""
 
     method: str = "crl"
     """Pretraining method (a name in ``crl_bench.methods.METHODS``)."""
@@ -131,14 +65,6 @@ class PretrainConfig(PPOConfig):
     ``reward_std``: the running std of the raw rewards (the paper's words taken literally);
     ``rollout_return_var``: the running *variance* of the discounted return with one sample per
     env per rollout (the authors' code, yilundu/crl, ``rollout_return_var`` of its PPO trainer)."""
-    crl_reward_offset: float = 1.0
-    """The constant the CRL reward adds to ``-sim(z1, z2)`` (the paper, l. 268: "we further add a
-    constant of 1 to all rewards"; the authors' code, yilundu/crl: 1.2). The reward is divided by a
-    scale, never centred, so the constant is a per-step bonus for not ending an episode."""
-    crl_reward_pairs: int = 1
-    """Pairs of augmented views the CRL reward of a frame is averaged over (1: the paper's
-    ``r = -sim(x1, x2)`` of one pair, as the authors' code). K > 1 is a variance-reduction variant,
-    not the paper's: one pair's reward is mostly augmentation noise (docs/decisions.md)."""
     reward_shuffle: bool = False
     """Ablation control: permute the normalised intrinsic rewards within each rollout before PPO
     sees them (same distribution, no content). Never on in a real run."""
@@ -191,23 +117,6 @@ class PretrainConfig(PPOConfig):
     """Standardise the advantages of each minibatch. Pretraining: off (every config of the authors'
     code sets ``use_normalized_advantage: False``; the paper is silent): standardising a noisy
     intrinsic reward's advantages scales its noise to unit size."""
-    # --- baselines
-    counts_beta: float = 0.01
-    """Count bonus scale beta / sqrt(n) (Tang et al. 2017)."""
-    counts_bits: int = 64
-    """SimHash code length k."""
-    counts_code_dim: int = 64
-    """Size of the learned binary code layer the SimHash projects."""
-    rnd_feature_dim: int = 512
-    """Output size of RND's target and predictor networks."""
-    rnd_init_steps: int = 128
-    """Random-agent steps per env that initialise RND's observation statistics."""
-    atc_k: int = 3
-    """ATC temporal offset: the positive is k steps later in the same episode."""
-    atc_tau: float = 0.01
-    """ATC momentum (EMA) rate of the target encoder."""
-    atc_lr: float = 1e-3
-    """ATC learning rate."""
     lpips_vgg_weights: str | None = None
     """torchvision's VGG16 ImageNet weights file (``vgg16-397923af.pth``): with ``lpips_lin_weights``,
     the diagnostics log ``lpips_diversity``, the paper's LPIPS diversity of each rollout's frames

@@ -104,8 +104,8 @@ def test_run_takes_pretrain_and_downstream_fields(monkeypatch):
     import crl_bench.harness.run
 
     seen = {}
-    monkeypatch.setattr(crl_bench.harness.run, "run", lambda *a, **kw: seen.update(kw) or "table")
+    monkeypatch.setattr(crl_bench.harness.run, "run", lambda grid: seen.update(grid=grid) or "table")
     assert main(["run", "--profile", "smoke", "--downstream.lr", "1e-4", "--pretrain.min-steps-per-house", "3",
                  "--downstream.normalize-advantages"]) == 0
-    assert seen["pretrain_overrides"] == {"min_steps_per_house": 3}
-    assert seen["downstream_overrides"] == {"lr": 1e-4, "normalize_advantages": True}
+    assert seen["grid"].pretrain_overrides == {"min_steps_per_house": 3}
+    assert seen["grid"].downstream_overrides == {"lr": 1e-4, "normalize_advantages": True}

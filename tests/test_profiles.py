@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 
 from crl_bench.profiles import PretrainConfig, get_profile, parse_overrides
@@ -46,3 +48,23 @@ def test_pretraining_and_downstream_name_the_house_schedule_alike():
     assert pre.env_kwargs(has_goal=False)["min_steps_per_house"] == pre.min_steps_per_house
     assert down.env_kwargs()["min_steps_per_house"] == down.min_steps_per_house
     assert pre.env_kwargs(has_goal=True)["episodes"] == "random" and "stop_ends_episode" not in pre.env_kwargs(True)
+
+
+def test_each_methods_settings_are_defined_in_its_own_file():
+    """A field named for a registered method (``counts_beta``) is declared in that method's module
+    (its settings class, e.g. ``CountsSettings``), and the config's help text is its docstring there."""
+    import inspect
+
+    from crl_bench.config_flags import field_docs
+    from crl_bench.methods import METHODS
+
+    owned = 0
+    for f in dataclasses.fields(PretrainConfig):
+        method = next((m for m in METHODS if f.name.startswith(m + "_")), None)
+        if method is None:
+            continue
+        declared = next(k for k in PretrainConfig.__mro__ if f.name in k.__dict__.get("__annotations__", {}))
+        assert inspect.getmodule(declared) is inspect.getmodule(METHODS[method]), (f.name, declared)
+        assert field_docs(PretrainConfig)[f.name] == field_docs(declared)[f.name]
+        owned += 1
+    assert owned >= 8  # counts (3), rnd (2), atc (3)

@@ -141,5 +141,3 @@ def run_cell(cfg: DownstreamConfig, encoder_dir: Path | None, cell_dir: Path, pr
     atomic_write_bytes(done, json.dumps(results, indent=2).encode())
     distributed.barrier()
     return results
-
-

@@ -12,6 +12,7 @@ bilinear product ``W`` scores every anchor against every positive (InfoNCE over 
 from __future__ import annotations
 
 import copy
+from dataclasses import dataclass
 
 import torch
 from torch import nn
@@ -21,6 +22,18 @@ from crl_bench.augment import RandomShift, frames_to_float_chw
 from crl_bench.methods.base import fit_steps, register_method
 from crl_bench.methods.crl import CRL
 from crl_bench.models.encoders import make_encoder
+
+
+@dataclass(frozen=True)
+class ATCSettings:
+    """The ``atc`` method's fields of :class:`crl_bench.profiles.PretrainConfig` (Stooke et al. 2021)."""
+
+    atc_k: int = 3
+    """ATC temporal offset: the positive is k steps later in the same episode."""
+    atc_tau: float = 0.01
+    """ATC momentum (EMA) rate of the target encoder."""
+    atc_lr: float = 1e-3
+    """ATC learning rate."""
 
 
 def temporal_pairs(dones: torch.Tensor, k: int) -> torch.Tensor:

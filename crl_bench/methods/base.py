@@ -16,7 +16,6 @@ from torch import nn
 
 from crl_bench.augment import frames_to_float_chw
 from crl_bench.models.encoders import Encoder
-from crl_bench.profiles import PretrainConfig
 from crl_bench.rl import distributed
 
 METHODS: dict[str, type[Method]] = {}
@@ -46,7 +45,9 @@ class Method:
     during a rollout, so the trainer computes it once for the whole rollout (large batches)
     instead of step by step. False (e.g. counts, which count visits as they happen): per step."""
 
-    def __init__(self, cfg: PretrainConfig, device: torch.device):
+    def __init__(self, cfg, device: torch.device):
+        """``cfg``: the run's :class:`crl_bench.profiles.PretrainConfig` (not imported here: the config
+        composes the methods' own settings, e.g. :class:`crl_bench.methods.counts.CountsSettings`)."""
         self.cfg = cfg
         self.device = device
         self.generator = torch.Generator(device="cpu").manual_seed(cfg.seed + 1)

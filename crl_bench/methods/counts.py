@@ -9,6 +9,8 @@ hash model was never trained; here it is.)
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import torch
 from torch import nn
 from torch.nn import functional as F
@@ -16,6 +18,18 @@ from torch.nn import functional as F
 from crl_bench.augment import frames_to_float_chw
 from crl_bench.methods.base import Method, fit_steps, register_method
 from crl_bench.methods.simclr import SimCLRLearner
+
+
+@dataclass(frozen=True)
+class CountsSettings:
+    """The ``counts`` method's fields of :class:`crl_bench.profiles.PretrainConfig` (Tang et al. 2017)."""
+
+    counts_beta: float = 0.01
+    """Count bonus scale beta / sqrt(n) (Tang et al. 2017)."""
+    counts_bits: int = 64
+    """SimHash code length k."""
+    counts_code_dim: int = 64
+    """Size of the learned binary code layer the SimHash projects."""
 
 
 class BinaryCodeAutoencoder(nn.Module):

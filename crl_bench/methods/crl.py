@@ -15,9 +15,26 @@ ending its episode (their ``habitat_baselines/rl/ppo/ppo_trainer.py`` with ``RL.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 from crl_bench.augment import frames_to_float_chw
 from crl_bench.methods.base import Method, register_method
 from crl_bench.methods.simclr import SimCLRLearner
+
+
+@dataclass(frozen=True)
+class CRLSettings:
+    """The ``crl`` method's fields of :class:`crl_bench.profiles.PretrainConfig`: the CRL reward (the
+    diagnostics score it on every method's SimCLR model too)."""
+
+    crl_reward_offset: float = 1.0
+    """The constant the CRL reward adds to ``-sim(z1, z2)`` (the paper, l. 268: "we further add a
+    constant of 1 to all rewards"; the authors' code, yilundu/crl: 1.2). The reward is divided by a
+    scale, never centred, so the constant is a per-step bonus for not ending an episode."""
+    crl_reward_pairs: int = 1
+    """Pairs of augmented views the CRL reward of a frame is averaged over (1: the paper's
+    ``r = -sim(x1, x2)`` of one pair, as the authors' code). K > 1 is a variance-reduction variant,
+    not the paper's: one pair's reward is mostly augmentation noise (docs/decisions.md)."""
 
 
 @register_method

@@ -10,6 +10,8 @@ through its encoder's own fixed normalisation instead of the running statistics.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import torch
 from torch import nn
 
@@ -17,6 +19,16 @@ from crl_bench.augment import frames_to_float_chw
 from crl_bench.methods.base import Method, fit_steps, register_method
 from crl_bench.models.encoders import make_encoder
 from crl_bench.rl.ppo_math import RunningMeanStd
+
+
+@dataclass(frozen=True)
+class RNDSettings:
+    """The ``rnd`` method's fields of :class:`crl_bench.profiles.PretrainConfig` (Burda et al. 2018)."""
+
+    rnd_feature_dim: int = 512
+    """Output size of RND's target and predictor networks."""
+    rnd_init_steps: int = 128
+    """Random-agent steps per env that initialise RND's observation statistics."""
 
 
 @register_method

@@ -14,7 +14,6 @@ from torch import nn
 from crl_bench.augment import SimCLRAugment, SimCLRAugmentConfig
 from crl_bench.methods.base import Method, fit_steps
 from crl_bench.models.encoders import ProjectionHead, make_encoder
-from crl_bench.profiles import PretrainConfig
 
 
 def info_nce(z1: torch.Tensor, z2: torch.Tensor, temperature: float = 0.07) -> torch.Tensor:
@@ -48,7 +47,7 @@ def crl_reward(z1: torch.Tensor, z2: torch.Tensor, offset: float = 1.0) -> torch
 class SimCLRLearner(nn.Module):
     """Encoder + 2-layer projection head trained with InfoNCE on two augmented views."""
 
-    def __init__(self, cfg: PretrainConfig, device: torch.device, generator: torch.Generator):
+    def __init__(self, cfg, device: torch.device, generator: torch.Generator):
         super().__init__()
         self.cfg = cfg
         self.encoder = make_encoder(cfg.encoder, cfg.image_size)

@@ -10,17 +10,18 @@ from pathlib import Path
 import torch
 
 from crl_bench.diagnostics import RewardColumns
-from crl_bench.profiles import PretrainConfig
 from crl_bench.registry import task_info
 from crl_bench.rl.ppo_math import IntrinsicRewardScaler
 from crl_bench.rl.rewards import EnvReward, IntrinsicScale, RolloutIntrinsic, StepIntrinsic, part_steps
 from crl_bench.rl.trainer import PPOTrainer, Pretraining
 
 
-def pretraining_trainer(cfg: PretrainConfig, envs, policy, method, run_dir: Path, intrinsic: bool = True,
+def pretraining_trainer(cfg, envs, policy, method, run_dir: Path, intrinsic: bool = True,
                         device: torch.device | None = None) -> PPOTrainer:
-    """The trainer of ``method`` exploring ``envs`` (``intrinsic``: rewarded by the method, as the
-    exploring methods are; False: by the task, as the ``pointnav`` method's agent is).
+    """The trainer of ``method`` exploring ``envs`` with the settings ``cfg`` (a
+    :class:`crl_bench.profiles.PretrainConfig`, which holds the methods' own settings; ``intrinsic``:
+    rewarded by the method, as the exploring methods are; False: by the task, as the ``pointnav``
+    method's agent is).
 
     - Reward: the method's intrinsic reward where it has a policy to train, per rollout where the
       method says its reward depends only on the frame (``reward_per_frame``), else per step; scaled

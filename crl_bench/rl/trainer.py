@@ -41,9 +41,9 @@ from crl_bench import tracking
 from crl_bench.diagnostics import RewardColumns, RolloutDiagnostics
 from crl_bench.embodiment import ACTION_NAMES
 from crl_bench.models.policy import ActorCritic
-from crl_bench.profiles import PPOConfig
 from crl_bench.rl import distributed
 from crl_bench.rl.checkpointing import CHECKPOINT, Checkpoints, TrainingState
+from crl_bench.rl.config import PPOConfig
 from crl_bench.rl.lane import RepresentationLane
 from crl_bench.rl.ppo_math import IntrinsicRewardScaler, ppo_losses
 from crl_bench.rl.rewards import EnvReward, RewardSource, arrived_frames
@@ -106,7 +106,7 @@ class PPOTrainer:
     """Trains ``policy`` on ``envs`` with PPO (module docstring).
 
     Args:
-        cfg: the PPO settings (:class:`~crl_bench.profiles.PPOConfig`; its ``asdict`` is the run's
+        cfg: the PPO settings (:class:`~crl_bench.rl.config.PPOConfig`; its ``asdict`` is the run's
             ``config.json`` and the checkpoint's identity).
         envs: batched envs (:func:`crl_bench.envs.vector.make_vector_env`).
         policy: the actor-critic (None: uniform random actions and no PPO, e.g. ``random``).

@@ -22,7 +22,7 @@ from crl_bench.harness.evaluate import (
     summarize,
     write_records,
 )
-from crl_bench.harness.run import run
+from crl_bench.harness.run import Grid, run
 from crl_bench.harness.tables import aggregate, find_cells, markdown_table
 from crl_bench.models.encoders import make_encoder
 from crl_bench.profiles import get_downstream_profile
@@ -31,7 +31,7 @@ from crl_bench.profiles import get_downstream_profile
 @pytest.fixture(scope="module")
 def smoke_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("run")
-    table = run(["crl"], ["objectnav"], profile="smoke", out=out, progress=False)
+    table = run(Grid(["crl"], ["objectnav"], profile="smoke", out=out, progress=False))
     return out, table
 
 
@@ -74,7 +74,7 @@ def test_sweep_resumes_without_redoing_cells(smoke_run):
     out, _ = smoke_run
     first = out / "cells" / "crl" / "objectnav" / "seed0" / "cell.json"
     stamp = first.stat().st_mtime_ns
-    run(["crl"], ["objectnav"], profile="smoke", seeds=2, out=out, progress=False)
+    run(Grid(["crl"], ["objectnav"], profile="smoke", seeds=2, out=out, progress=False))
     assert first.stat().st_mtime_ns == stamp  # the finished cell was not redone
     assert (out / "cells" / "crl" / "objectnav" / "seed1" / "cell.json").exists()
     cells = find_cells([out / "cells"])
@@ -122,9 +122,9 @@ def test_aggregate_mean_and_standard_error():
 
 def test_named_errors(tmp_path):
     with pytest.raises(ValueError, match="valid methods"):
-        run(["magic"], ["objectnav"], profile="smoke", out=tmp_path, progress=False)
+        run(Grid(["magic"], ["objectnav"], profile="smoke", out=tmp_path, progress=False))
     with pytest.raises(ValueError, match="valid tasks"):
-        run(["crl"], ["cooking"], profile="smoke", out=tmp_path, progress=False)
+        run(Grid(["crl"], ["cooking"], profile="smoke", out=tmp_path, progress=False))
     save_encoder(tmp_path / "enc", make_encoder("small_cnn", 96), {"method": "crl"})
     cfg = get_downstream_profile("smoke", "objectnav", method="crl")
     with pytest.raises(CheckpointError, match="96px"):
@@ -141,7 +141,7 @@ def test_scratch_is_not_frozen():
 
 
 def test_explore_run_reports_coverage(tmp_path):
-    table = run(["random"], ["explore"], profile="smoke", out=tmp_path, progress=False)
+    table = run(Grid(["random"], ["explore"], profile="smoke", out=tmp_path, progress=False))
     header = table.splitlines()[0]
     assert "explore Tiles" in header and "explore SeenShare" in header and "SPL" not in header
     cell_dir = tmp_path / "cells" / "random" / "explore" / "seed0"

@@ -119,9 +119,10 @@ def test_blind_encoder_and_shuffled_instructions():
 
 
 def test_dagger_on_objectnav_with_random_init(tmp_path):
-    from crl_bench.harness.run import run
+    from crl_bench.harness.run import Grid, run
 
-    table = run(["random-init"], ["objectnav"], profile="smoke", out=tmp_path, progress=False, learners=("dagger",))
+    table = run(Grid(["random-init"], ["objectnav"], profile="smoke", out=tmp_path, progress=False,
+                     learners=("dagger",)))
     assert "test SPL" in table and "test SoftSPL" in table and "nDTW" not in table
     cell = tmp_path / "cells" / "random-init" / "objectnav-dagger" / "seed0"
     data = json.loads((cell / "cell.json").read_text())
@@ -136,10 +137,10 @@ def test_scratch_trains_its_encoder_end_to_end(tmp_path):
     """scratch (the paper's "From Scratch" row): DAgger on ImageNav trains a fresh encoder inside the
     policy, through the cached walks (BC's iteration 0) and live collection, the goal image too."""
     from crl_bench.checkpoint import load_state
-    from crl_bench.harness.run import run
+    from crl_bench.harness.run import Grid, run
     from crl_bench.probes.run import random_init_encoder
 
-    table = run(["scratch"], ["imagenav"], profile="smoke", out=tmp_path, progress=False, learners=("dagger",))
+    table = run(Grid(["scratch"], ["imagenav"], profile="smoke", out=tmp_path, progress=False, learners=("dagger",)))
     assert "| dagger | scratch |" in table
     cell = tmp_path / "cells" / "scratch" / "imagenav-dagger" / "seed0"
     data = json.loads((cell / "cell.json").read_text())
@@ -159,7 +160,7 @@ def test_a_cell_another_process_holds_is_done_last(tmp_path, capsys):
 
     from crl_bench.files import exclusive
     from crl_bench.harness.imitation import cell_dir_of, run_il_cell
-    from crl_bench.harness.run import run
+    from crl_bench.harness.run import Grid, run
 
     held, other = (cell_dir_of(tmp_path, "random-agent", "objectnav", "bc", s) for s in (0, 1))
     taken = threading.Event()
@@ -177,7 +178,7 @@ def test_a_cell_another_process_holds_is_done_last(tmp_path, capsys):
     cfg = get_il_profile("smoke", "objectnav", "bc")
     assert run_il_cell(cfg, "random-agent", None, held, "small_cnn", progress=False, wait=False) is None
     assert not (held / "cell.json").exists()
-    run(["random-agent"], ["objectnav"], profile="smoke", seeds=2, out=tmp_path, progress=False, learners=("bc",))
+    run(Grid(["random-agent"], ["objectnav"], profile="smoke", seeds=2, out=tmp_path, progress=False, learners=("bc",)))
     thread.join()
     assert "being worked on by another process" in capsys.readouterr().out
     assert (other / "cell.json").stat().st_mtime_ns < (held / "cell.json").stat().st_mtime_ns

@@ -9,7 +9,7 @@ import pytest
 from tiny import tiny_data
 
 from crl_bench.cli import main
-from crl_bench.harness.run import run
+from crl_bench.harness.run import Grid, run
 from crl_bench.harness.tables import find_cells
 
 
@@ -17,8 +17,8 @@ from crl_bench.harness.tables import find_cells
 def probe_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("probe_run")
     data_dir, _ = tiny_data()
-    table = run(["crl"], ["probe"], profile="smoke", out=out, progress=False, pretrain_seeds=2, probe_data=data_dir,
-                random_init_seeds=2, n_boot=50)
+    table = run(Grid(["crl"], ["probe"], profile="smoke", out=out, progress=False, pretrain_seeds=2,
+                     probe_data=data_dir, random_init_seeds=2, n_boot=50))
     return out, data_dir, table
 
 
@@ -57,8 +57,8 @@ def test_probe_task_resumes_and_table_rebuilds_it(probe_run, capsys):
 
 def test_probe_task_named_errors(tmp_path):
     with pytest.raises(ValueError, match="--pretrain-seeds"):
-        run(["crl"], ["probe"], profile="smoke", seeds=2, out=tmp_path, progress=False)
+        run(Grid(["crl"], ["probe"], profile="smoke", seeds=2, out=tmp_path, progress=False))
     with pytest.raises(ValueError, match="scratch has no pretrained encoder"):
-        run(["scratch"], ["probe"], profile="smoke", out=tmp_path, progress=False)
+        run(Grid(["scratch"], ["probe"], profile="smoke", out=tmp_path, progress=False))
     with pytest.raises(ValueError, match="valid tasks: .*probe"):
-        run(["crl"], ["probes"], profile="smoke", out=tmp_path, progress=False)
+        run(Grid(["crl"], ["probes"], profile="smoke", out=tmp_path, progress=False))
