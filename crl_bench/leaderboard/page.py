@@ -57,8 +57,32 @@ def ranked(rows: list[dict], primary: str) -> list[dict]:
     return sorted(rows, key=lambda r: (primary not in r["metrics"], -float(r["metrics"].get(primary, 0.0)), r["id"]))
 
 
+def bounds(metrics: dict, key: str) -> tuple[float, float] | None:
+    """A metric's 95% interval: its stored ``[lo, hi]`` (the probes' cluster bootstrap), else the
+    mean +- 1.96 SE over seeds, else the point estimate at both ends (None where the row lacks it)."""
+    v = metrics.get(key)
+    if v is None:
+        return None
+    lohi = metrics.get("_interval95", {}).get(key)
+    if lohi is not None:
+        return float(lohi[0]), float(lohi[1])
+    se = metrics.get("_se", {}).get(key)
+    half = 1.96 * float(se) if se is not None else 0.0
+    return float(v) - half, float(v) + half
+
+
+def tied_ranks(rows: list[dict], primary: str) -> list[int | None]:
+    """Each row's rank with ties, as Chatbot Arena ranks: 1 + the number of rows whose 95% interval
+    of ``primary`` lies wholly above this row's (their lower bound above its upper bound;
+    :func:`bounds`), so rows whose intervals overlap can share a rank (None: no ``primary``)."""
+    b = [bounds(r["metrics"], primary) for r in rows]
+    return [None if x is None else 1 + sum(1 for y in b if y is not None and y[0] > x[1]) for x in b]
+
+
 UNCERTAINTY_NOTE = ("a ± value is the standard error over the seeds; [lo, hi] is a 95% cluster-bootstrap "
-                    "interval (test houses resampled); rows of older suite versions have point estimates only")
+                    "interval (test houses resampled); rows of older suite versions have point estimates only; "
+                    "rank: 1 + the rows whose 95% interval of the ranked metric lies wholly above this row's "
+                    "(overlapping intervals share a rank)")
 """What the page and the Markdown say about a cell's uncertainty."""
 
 
@@ -86,13 +110,15 @@ def provenance(row: dict) -> dict:
 
 
 def table(rows: list[dict], primary: str) -> tuple[list[str], list[tuple[dict, list[str], list]]]:
-    """The ranked table both outputs show: the column names (``rank``, ``id``, ``name``, then every
-    metric) and, best first, ``(row, cell texts, sort values)`` (a missing metric: ``-``, ``""``)."""
+    """The ranked table both outputs show: the column names (``rank``, with ties: :func:`tied_ranks`;
+    ``id``, ``name``, then every metric) and, best first, ``(row, cell texts, sort values)`` (a
+    missing metric: ``-``, ``""``)."""
     keys = metric_keys(rows)
     out = []
-    for n, r in enumerate(ranked(rows, primary), 1):
-        texts = [str(n), str(r["id"]), r["name"] + (" (baseline)" if r["baseline"] else "")]
-        values: list = [n, r["id"], r["name"]]
+    order = ranked(rows, primary)
+    for r, n in zip(order, tied_ranks(order, primary)):
+        texts = ["-" if n is None else str(n), str(r["id"]), r["name"] + (" (baseline)" if r["baseline"] else "")]
+        values: list = ["" if n is None else n, r["id"], r["name"]]
         for k in keys:
             v = r["metrics"].get(k)
             texts.append(cell_text(r["metrics"], k))

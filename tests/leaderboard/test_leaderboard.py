@@ -189,6 +189,19 @@ def test_markdown_ranks_best_first(tmp_path):
     assert page.index('data-id="2"') < page.index('data-id="1"') and "title=" in page
 
 
+def test_ranks_tie_where_the_95_intervals_overlap():
+    """Chatbot Arena's rule: 1 + the rows whose interval lies wholly above this row's."""
+    from crl_bench.leaderboard.page import tied_ranks
+
+    rows = [{"metrics": {"m": 0.50, "_interval95": {"m": [0.45, 0.55]}}},
+            {"metrics": {"m": 0.48, "_se": {"m": 0.01}}},          # [0.460, 0.500]: overlaps the first
+            {"metrics": {"m": 0.40, "_interval95": {"m": [0.38, 0.44]}}},  # below both: rank 3
+            {"metrics": {"m": 0.40}},                              # a point inside the third's interval
+            {"metrics": {}}]                                       # no ranked metric: no rank
+    assert tied_ranks(rows, "m") == [1, 1, 3, 3, None]
+    assert tied_ranks([{"metrics": {"m": 0.5}}, {"metrics": {"m": 0.4}}], "m") == [1, 2]  # points: no ties
+
+
 def test_an_onnx_encoder_of_any_architecture_lands_a_row(tmp_path, capsys):
     from crl_bench.models.onnx_encoder import export_onnx
 

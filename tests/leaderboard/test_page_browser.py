@@ -33,11 +33,14 @@ ROOT = Path(__file__).resolve().parents[2]
 ARTIFACTS = Path(os.environ.get("CRL_TEST_ARTIFACTS", ROOT / "runs" / "test_artifacts")) / "leaderboard_page"
 SUITE = get_suite("smoke")
 
-ROWS = {  # name: (baseline, metrics); each column orders the rows differently, gamma lacks pointnav_spl
+ROWS = {  # name: (baseline, metrics); each column orders the rows differently, gamma lacks pointnav_spl;
+    # beta's and delta's 95% intervals of the ranked metric (mean +- 1.96 SE) overlap: they share rank 1
     "alpha": (True, {"pointnav_softspl": 0.41, "pointnav_spl": 0.12, "pointnav_success": 0.50}),
-    "beta": (False, {"pointnav_softspl": 0.73, "pointnav_spl": 0.05, "pointnav_success": 0.25}),
+    "beta": (False, {"pointnav_softspl": 0.73, "pointnav_spl": 0.05, "pointnav_success": 0.25,
+                     "_se": {"pointnav_softspl": 0.05}}),
     "gamma": (False, {"pointnav_softspl": 0.18, "pointnav_success": 0.75}),
-    "delta": (False, {"pointnav_softspl": 0.56, "pointnav_spl": 0.31, "pointnav_success": 0.0}),
+    "delta": (False, {"pointnav_softspl": 0.56, "pointnav_spl": 0.31, "pointnav_success": 0.0,
+                      "_se": {"pointnav_softspl": 0.05}}),
 }
 ROW_TEXTS = "Array.from(document.querySelectorAll('#board tbody tr')).map(tr => Array.from(tr.cells, c => c.innerText))"
 
@@ -110,6 +113,9 @@ def test_the_page_shows_every_row_ranked_the_suite_version_and_the_markdown_cell
     assert order(page) == by(board, SUITE.primary, descending=True) == ["beta", "delta", "alpha", "gamma"]
     cells = page.evaluate(ROW_TEXTS)
     assert cells == markdown_rows(board["md"]) and len(cells) == len(ROWS)  # not the other suite version's row
+    assert [c[0] for c in cells] == ["1", "1", "3", "4"]  # tied ranks: beta's and delta's intervals overlap
+    column = page.evaluate("Array.from(document.querySelectorAll('th'), th => th.innerText)").index("pointnav_softspl")
+    assert cells[0][column] == "0.730 ± 0.050" and cells[2][column] == "0.410"
     assert cells[2][2] == "alpha (baseline)" and cells[3][page.evaluate(
         "Array.from(document.querySelectorAll('th'), th => th.innerText)").index("pointnav_spl")] == "-"
     titles = page.evaluate("Array.from(document.querySelectorAll('#board tbody tr'), tr => tr.cells[2].title)")
