@@ -87,6 +87,12 @@ class HouseCameraMixin:
         self._render_cache = (pose.clone(), rgb.clone()) if pose is not None else None
         return rgb
 
+    def render_all(self):
+        """``render_mode="all"`` (ManiSkill's): the ``rgb_array`` frame and the ``sensors`` view side by side."""
+        from mani_skill.utils.visualization.misc import tile_images
+
+        return tile_images([self.render_rgb_array().cpu(), self.render_sensors().cpu()])
+
     def render_rgb_array(self, camera_name: str | None = None):
         """``render_mode="rgb_array"``: (N, H, W, 3) uint8, the agent's view beside the top-down map
         with the path so far, the goal and the metrics (:func:`crl_bench.envs.render.video_frame`)."""

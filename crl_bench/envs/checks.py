@@ -9,14 +9,19 @@ import torch
 from crl_bench.embodiment import ACTION_NAMES
 
 
+class UnsupportedObsMode(ValueError, NotImplementedError):
+    """An ``obs_mode`` the tasks do not observe: a ValueError, and a NotImplementedError as ManiSkill
+    raises for an obs mode it lacks."""
+
+
 def check_env_args(image_size, robot_uids, obs_modes: tuple[str, ...], kwargs: dict) -> None:
     """The constructor arguments of a :class:`~crl_bench.envs.nav_base.NavEnv` ManiSkill would
     otherwise reject late or not at all."""
     if not isinstance(image_size, int) or not 16 <= image_size <= 1024:
         raise ValueError(f"image_size must be an int in [16, 1024], got {image_size!r}")
     if kwargs.get("obs_mode") not in (None, *obs_modes):
-        raise ValueError(f"obs_mode {kwargs['obs_mode']!r} is not supported; crl-bench tasks observe "
-                         f"{', '.join(obs_modes)} (plus the task's goal)")
+        raise UnsupportedObsMode(f"obs_mode {kwargs['obs_mode']!r} is not supported; crl-bench tasks observe "
+                                 f"{', '.join(obs_modes)} (plus the task's goal)")
     if robot_uids not in ("none", None):
         raise ValueError(f"crl-bench tasks have no robot; robot_uids must be 'none', got {robot_uids!r}")
     if kwargs.get("num_envs", 1) > 1 and kwargs.get("sim_backend", "auto") in ("cpu", "physx_cpu"):

@@ -63,7 +63,7 @@ class NavEnv(StateMixin, GoalFieldsMixin, HouseCameraMixin, BaseEnv):
         **kwargs: passed to ManiSkill's ``BaseEnv`` (``num_envs``, ``sim_backend``, ``render_mode``).
     """
 
-    metadata = {"render_modes": ["rgb_array", "sensors"]}
+    metadata = {"render_modes": ["rgb_array", "sensors", "all"]}
     """``rgb_array``: the video frame (view beside the map); ``sensors``: the agent camera. No
     ``human`` mode: the CPU renderer cannot open a window (ManiSkill's viewer needs a display)."""
     SUPPORTED_ROBOTS = ["none"]
@@ -236,7 +236,22 @@ class NavEnv(StateMixin, GoalFieldsMixin, HouseCameraMixin, BaseEnv):
                 options["reconfigure"] = True
                 self._pending_houses = houses
             self._chosen = dict(zip(env_idx, chosen))
-        return super().reset(seed=seed, options=options)
+        obs, info = super().reset(seed=seed, options=options)
+        if "reset_to_env_states" in options:  # ManiSkill's: a reset starts an episode at step 0, whatever the state
+            self._elapsed_steps[torch.as_tensor(env_idx, device=self.device)] = 0
+            info["elapsed_steps"] = self._elapsed_steps.clone()
+        return obs, info
+
+    def step(self, action):
+        """ManiSkill's step; an episode that STOP ended stays ended: its agent does not move, its step
+        counter does not advance and its reward is 0 until the env is reset."""
+        ended = self.called_stop.clone()  # set only where STOP ends the episode (``stop_ends_episode``)
+        obs, reward, terminated, truncated, info = super().step(action)
+        if bool(ended.any()):
+            self._elapsed_steps[ended] -= 1
+            info["elapsed_steps"] = self._elapsed_steps.clone()
+            reward = torch.where(ended, torch.zeros_like(reward), reward)
+        return obs, reward, terminated, truncated, info
 
     def _initialize_episode(self, env_idx: torch.Tensor, options: dict):
         idx = [int(i) for i in env_idx.tolist()]

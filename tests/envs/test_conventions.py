@@ -1,6 +1,8 @@
 """ManiSkill's and Gymnasium's own habits, run against every registered task: gymnasium's
 ``check_env``, state save and restore, ``reset_to_env_states``, ``render_mode="rgb_array"`` and
-ManiSkill's ``RecordEpisode`` (videos and trajectories, replayed exactly)."""
+ManiSkill's ``RecordEpisode`` (videos and trajectories, replayed exactly); a reset to env states
+starts a fresh episode, the end of an episode is final, ``render_mode="all"``, and an unsupported
+``obs_mode`` is a ``NotImplementedError`` as in ManiSkill."""
 
 from __future__ import annotations
 
@@ -14,7 +16,7 @@ import torch
 from gymnasium.utils.env_checker import check_env
 from mani_skill.vector.wrappers.gymnasium import ManiSkillVectorEnv
 
-from crl_bench.embodiment import LOOK_UP, MOVE_FORWARD, TURN_LEFT, TURN_RIGHT
+from crl_bench.embodiment import LOOK_UP, MOVE_FORWARD, STOP, TURN_LEFT, TURN_RIGHT
 from crl_bench.envs.wrappers import RecordEpisode, make_cpu_env
 from crl_bench.registry import task_class, task_id, task_names
 
@@ -65,16 +67,58 @@ def test_state_restores_the_next_steps(task):
     _same(first, _run(env, ACTIONS))
     base.set_state(flat)  # the flat vector restores the same
     _same(first, _run(env, ACTIONS))
-    env.reset(seed=4)  # another episode, then back through reset_to_env_states
-    env.reset(options={"reset_to_env_states": {"env_states": state}})
+    env.reset(seed=4)  # another episode, then back through reset_to_env_states: a fresh episode from that state
+    _, info = env.reset(options={"reset_to_env_states": {"env_states": state}})
     after = base.get_state_dict()
+    assert int(state["elapsed_steps"][0]) == 4 and int(after["elapsed_steps"][0]) == int(info["elapsed_steps"][0]) == 0
     for k, v in state.items():
-        assert torch.equal(after[k], v), k
+        assert k == "elapsed_steps" or torch.equal(after[k], v), k
+    _, _, _, _, info = env.step(MOVE_FORWARD)
+    assert int(info["elapsed_steps"][0]) == 1  # ManiSkill's counter restarts, as after any reset
     with pytest.raises(ValueError, match="unknown state keys"):
         base.set_state_dict({"actors": {}})
     with pytest.raises(ValueError, match="state vector"):
         base.set_state(flat[:, :-1])
     env.close()
+
+
+@pytest.mark.parametrize("task", ["pointnav", "explore"])
+def test_the_end_of_an_episode_is_final(task):
+    """After STOP ends an episode, further steps move nothing, count no step and earn nothing."""
+    extra = {"stop_ends_episode": True} if task == "explore" else {}  # exploration's STOP is a no-op by default
+    env = gym.make(task_id(task), max_episode_steps=50, **_kwargs(task), **extra)
+    base = env.unwrapped
+    env.reset(seed=2)
+    env.step(MOVE_FORWARD)
+    _, _, terminated, _, info = env.step(STOP)
+    assert bool(terminated[0])
+    ended, steps = base.get_state_dict(), int(info["elapsed_steps"][0])
+    for a in (MOVE_FORWARD, TURN_LEFT, LOOK_UP, MOVE_FORWARD):
+        _, reward, terminated, truncated, info = env.step(a)
+        assert bool(terminated[0]) and not bool(truncated[0]) and float(reward[0]) == 0.0
+        assert int(info["elapsed_steps"][0]) == steps
+    now = base.get_state_dict()
+    for k, v in ended.items():
+        assert torch.equal(now[k], v), k
+    env.reset(seed=2)
+    _, _, terminated, _, info = env.step(MOVE_FORWARD)  # a reset starts the next one as usual
+    assert not bool(terminated[0]) and int(info["elapsed_steps"][0]) == 1
+    env.close()
+
+
+def test_render_mode_all_shows_the_frame_and_the_sensor():
+    env = gym.make("CRL-PointNav-v0", split="val", image_size=SIZE, render_mode="all")
+    env.reset(seed=0)
+    frame, sensor = env.unwrapped.render_rgb_array(), env.unwrapped.render_sensors()
+    both = env.render()
+    assert both.shape[:2] == frame.shape[:2] and both.shape[2] == frame.shape[2] + sensor.shape[2]
+    assert torch.equal(both[:, :frame.shape[1], :frame.shape[2]].cpu(), frame.cpu())
+    env.close()
+
+
+def test_an_unsupported_obs_mode_is_also_a_not_implemented_error():
+    with pytest.raises(NotImplementedError, match="obs_mode 'pointcloud' is not supported"):
+        gym.make("CRL-PointNav-v0", split="val", obs_mode="pointcloud")
 
 
 def test_render_rgb_array_draws_view_and_map():
