@@ -6,7 +6,7 @@ setup:
 	bash scripts/setup.sh
 
 demo: setup
-	crl-bench run --method crl --task objectnav --out runs/demo
+	crl-bench run --method crl --task objectnav probe --out runs/demo
 
 # The numeric tests again with the CPU kernels restricted (AVX2 oneDNN and MKL, ATen's default
 # kernels, numpy without AVX-512, one thread): other kernels add in other orders, so a tolerance that

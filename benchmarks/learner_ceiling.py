@@ -4,7 +4,7 @@ The real :class:`~crl_bench.rl.trainer.PPOTrainer` and method (PPO epochs, the S
 CRL reward, the diagnostics: the `small` profile's settings, unchanged) run on a stand-in env
 whose frames are random pixels made in the learner process (~0.1 ms a step), so the time per
 update is the learner's alone. No loop with these learning settings can go faster in one process
-on this machine than this ceiling, however fast its envs; issue 12's throughput target asks for
+on this machine than this ceiling, however fast its envs; the pretraining throughput target (BENCHMARKS.md) asks for
 >= 2x BENCHMARKS.md section 10's 132-137 frames/s with the same learning per frame. Besides the
 wall-clock frames/s, each variant reports the learner's CPU seconds per update (all its threads,
 ``getrusage``), which a busy machine inflates far less than wall time. Each variant runs in its own

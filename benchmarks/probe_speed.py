@@ -7,7 +7,7 @@
 Times, in one process: ``build`` (pose sampling, labels, rendering with the real env, writing the
 npz files), ``load`` (reading them back), then for the encoder: ``features`` (every frame through
 the frozen encoder) and ``probes`` (linear probes, k-NN, retrieval), and the nearest-neighbour grid.
-Targets (issue 13): build <= 5 min, one small-CNN encoder on all tasks <= 2 min on a 2-core CPU.
+Targets: build <= 5 min, one small-CNN encoder on all tasks <= 2 min on a 2-core CPU.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Batched image augmentations for contrastive representation learning (SPEC section 4).
+"""Batched image augmentations for contrastive representation learning (SimCLR's; docs/fidelity.md).
 
 Everything is vectorised over the batch: each sample draws its own random parameters, the work
 stays on the input's device, and there is no per-image Python loop.

@@ -1,6 +1,6 @@
 """Checkpoints: the one encoder format, trainer state files, atomic writes. No pickle anywhere.
 
-Encoder checkpoint (what every method produces and the leaderboard accepts, SPEC section 9) is a
+Encoder checkpoint (what every method produces and the leaderboard accepts) is a
 directory holding
 
 * ``encoder.safetensors`` - the encoder's ``state_dict`` (normalisation buffers included);

@@ -152,6 +152,17 @@ def run(method: list[str] = ["crl"], task: list[str] = ["objectnav"],  # noqa: B
                           il_walks=il_walks))
     if context().is_main:  # under torchrun, rank 0 reports
         print(table)
+        rl_tasks = [t for t in task if t in ("objectnav", "imagenav", "pointnav")] if "rl" in learner else []
+        if profile == "small" and rl_tasks:
+            from crl_bench.harness.references import WHAT_IT_SHOWS, reference_table
+            from crl_bench.profiles import get_downstream_profile
+
+            refs = reference_table(rl_tasks, {t: get_downstream_profile(profile, t, **set_fields(downstream_config))
+                                              for t in rl_tasks})
+            if refs:
+                print(f"\n{refs}")
+            if set(rl_tasks) & {"objectnav", "imagenav"}:
+                print(f"\n{WHAT_IT_SHOWS}")
         wrote = ((["results.md", "results.csv", "results.json", "training_curves.png"]
                   if "rl" in learner and any(t != "probe" for t in task) else [])
                  + (["il_results.{md,csv,json}"] if set(learner) - {"rl"} and any(t != "probe" for t in task) else [])

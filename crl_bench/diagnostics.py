@@ -2,7 +2,7 @@
 
 Logged per update in ``metrics.csv`` (``PretrainConfig.diagnostics``) for every exploring method,
 so "the policy found better frames" can be told apart from "the model grew more sensitive to
-augmentation" (issue 12). Columns:
+augmentation". Columns:
 
 - ``act_<NAME>``: share of the rollout's steps taking each action (habitat's six);
 - ``same_frame``: share of steps whose arrived frame equals the previous frame pixel for pixel

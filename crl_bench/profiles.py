@@ -1,6 +1,6 @@
 """Scale profiles of representation pretraining: every default is defined once, here.
 
-:class:`PretrainConfig`'s field defaults are the paper's settings (SPEC sections 4-6); the
+:class:`PretrainConfig`'s field defaults are the paper's settings (docs/fidelity.md); the
 ``smoke`` and ``small`` profiles list only what they change. ``paper`` is the defaults.
 """
 

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The prepared GPU check of issue 5, for the device tool (one call, ~8 minutes):
+# The prepared GPU check, for the device tool (one call, ~8 minutes):
 #
 #   here, once:   bash scripts/gpu_bundle.sh          # .gpu/site.tar.xz, the packages the GPU image lacks
 #                 (and the Vulkan/EGL loader debs into .gl/, as the device tool's README says)

@@ -31,7 +31,7 @@ from crl_bench.rl.trainer import PPOTrainer, resolve_device
 def downstream_tasks() -> tuple[str, ...]:
     """Tasks a downstream PPO agent is trained and evaluated on: every registered task whose goal
     observation :class:`ActorCritic` takes (one without a goal, ``explore``, trains on its coverage
-    reward and reports coverage; InstructionNav's instruction needs the imitation learner of issue 15)."""
+    reward and reports coverage; InstructionNav's instruction needs an imitation learner, ``--learner bc``)."""
     return tuple(t for t in task_names() if task_class(t).GOAL_KEY in (None, *GOAL_KEYS))
 
 

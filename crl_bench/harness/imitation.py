@@ -7,7 +7,7 @@ cell resumes exactly), ``policy.safetensors``, ``episodes_<split>.jsonl`` per ev
 seconds of training, and of the whole cell, in the call that finished it; a cell with one is
 finished and skipped). The frozen encoder is any method's checkpoint, or ``scratch``'s (a freshly
 initialised encoder of the pretraining profile's architecture, seeded by the cell's seed, trained
-end to end with the policy by the imitation loss: SPEC's ``scratch``, the paper's "From Scratch"
+end to end with the policy by the imitation loss: the paper's "From Scratch"
 row; its episodes keep frames instead of features, :class:`crl_bench.il.seq2seq.RawFrames`), or
 one of the controls:
 

@@ -1,1 +1,1 @@
-"""Imitation learning: VLN-CE's Seq2Seq agent trained by behaviour cloning or DAgger (issue 15)."""
+"""Imitation learning: VLN-CE's Seq2Seq agent trained by behaviour cloning or DAgger."""

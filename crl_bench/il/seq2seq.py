@@ -14,7 +14,7 @@ The visual features come from any encoder in the common format
 (:func:`crl_bench.checkpoint.load_encoder`), computed once per frame by the data collector
 (:mod:`crl_bench.il.data`) and standardised with the training data's statistics
 (:meth:`Seq2SeqPolicy.set_feature_stats`), so the network here never sees pixels -- except for ``scratch``
-(SPEC: the agent trained end to end): given a ``pixel_encoder``, the policy's "features" are the
+(the paper's "From Scratch": the agent trained end to end): given a ``pixel_encoder``, the policy's "features" are the
 uint8 frames ``(..., 3, H, W)`` themselves (:class:`RawFrames` is the collector's encoder then),
 encoded by that trainable encoder inside the policy, so the imitation loss trains it too. Goals
 that do not change within an episode are embedded once per episode; PointNav's per-step goal is

@@ -1,4 +1,4 @@
-"""Visual encoders behind one registry, and the SimCLR projection head (SPEC section 4).
+"""Visual encoders behind one registry, and the SimCLR projection head (the paper, l. 282: docs/fidelity.md).
 
 Every encoder maps float RGB images ``(B, 3, H, W)`` in ``[0, 1]`` to a ``(B, feature_dim)``
 feature. Normalisation happens inside the module with its own ``mean``/``std`` buffers, so a saved

@@ -1,4 +1,4 @@
-"""The habitat-style recurrent actor-critic used by every PPO agent (SPEC section 5).
+"""The habitat-style recurrent actor-critic used by every PPO agent (the paper, l. 599: docs/fidelity.md).
 
 Architecture (as habitat-baselines' ``PointNavResNetNet``, with our goal sensors)::
 

@@ -1,4 +1,4 @@
-"""Linear probes that rank frozen encoders in minutes (SPEC section 7, items 4 and 6).
+"""Linear probes that rank frozen encoders in minutes (the paper's Table 3 and the probes beyond it: docs/fidelity.md).
 
 * :mod:`~crl_bench.probes.labels` - simulator ground truth of a camera pose (room type, visible
   object categories, free space ahead);

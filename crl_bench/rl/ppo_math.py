@@ -10,7 +10,7 @@ Conventions
 * ``dones[t, i]`` is true when the episode of env ``i`` ended *after* step ``t`` (terminated or
   truncated); the observation that follows step ``t`` then belongs to a new episode.
 * ``truncated[t, i]`` is true when that end came from the time limit rather than the task; such
-  steps are bootstrapped from the value of the final (pre-reset) observation (SPEC section 5).
+  steps are bootstrapped from the value of the final (pre-reset) observation (docs/fidelity.md).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""CRL-Explore-v0's pretraining options (issue 12) and the diagnostics every task reports, on real
+"""CRL-Explore-v0's pretraining options and the diagnostics every task reports, on real
 rendered envs: STOP ends an episode only when asked, blocked moves and the pitch limit show in the
 info, and pretraining keeps a house for ``min_steps_per_house`` steps."""
 

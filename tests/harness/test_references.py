@@ -1,0 +1,18 @@
+"""The reference rows printed beside a user's small downstream table (``crl-bench run``)."""
+
+from __future__ import annotations
+
+from crl_bench.harness.references import reference_table
+from crl_bench.profiles import get_downstream_profile
+
+
+def test_reference_rows_say_what_they_are_and_whether_their_settings_match(tmp_path):
+    small = {"objectnav": get_downstream_profile("small", "objectnav")}
+    text = reference_table(["objectnav"], small)
+    rows = {line.split(" | ")[0].strip("| "): line for line in text.splitlines() if "(reference)" in line}
+    assert set(rows) == {"random (reference)", "scratch (reference)", "random agent (reference)"}
+    assert "| this run's |" in rows["scratch (reference)"] and "| no policy |" in rows["random agent (reference)"]
+    assert "code c3d1539" in text
+    other = reference_table(["objectnav"], {"objectnav": small["objectnav"].replace(lr=1e-3, max_episode_steps=99)})
+    assert "differ: lr, max_episode_steps" in other
+    assert reference_table(["objectnav"], small, root=tmp_path) is None  # not a clone: no references
