@@ -37,6 +37,15 @@ from crl_bench.scenes.house import HouseConfig
 from crl_bench.scenes.shading import DEFAULT_SHADER, check_shader
 
 
+class Actions(gym.spaces.Discrete):
+    """The six actions, a ``Discrete`` space whose samples are 0-d arrays (as a ``Box``'s samples are
+    arrays), so that ManiSkill's stock ``RecordEpisode``, which batches arrays but not numpy scalars,
+    records an env stepped with ``env.action_space.sample()``."""
+
+    def sample(self, *args, **kwargs) -> np.ndarray:
+        return np.asarray(super().sample(*args, **kwargs))
+
+
 class NavEnv(StateMixin, GoalFieldsMixin, HouseCameraMixin, BaseEnv):
     """Base class of the crl-bench navigation tasks; subclasses define the goal and metrics.
 
@@ -141,7 +150,7 @@ class NavEnv(StateMixin, GoalFieldsMixin, HouseCameraMixin, BaseEnv):
         except RuntimeError:
             check_rendering()  # raises an error naming the fix when no Vulkan device exists
             raise
-        self.single_action_space = gym.spaces.Discrete(len(ACTION_NAMES))
+        self.single_action_space = Actions(len(ACTION_NAMES))
         self.action_space = (self.single_action_space if self.num_envs == 1
                              else gym.spaces.MultiDiscrete([len(ACTION_NAMES)] * self.num_envs))
         self._orig_single_action_space = self.single_action_space

@@ -1,6 +1,6 @@
 """ManiSkill's and Gymnasium's own habits, run against every registered task: gymnasium's
 ``check_env``, state save and restore, ``reset_to_env_states``, ``render_mode="rgb_array"`` and
-ManiSkill's ``RecordEpisode`` (videos and trajectories, replayed exactly); a reset to env states
+ManiSkill's ``RecordEpisode`` (videos and trajectories, replayed exactly; the stock wrapper too); a reset to env states
 starts a fresh episode, the end of an episode is final, ``render_mode="all"``, and an unsupported
 ``obs_mode`` is a ``NotImplementedError`` as in ManiSkill."""
 
@@ -159,6 +159,28 @@ def test_record_episode_video_and_exact_replay(tmp_path):
         for k, v in states.items():
             assert np.array_equal(now[k].cpu().numpy().reshape(v[t + 1].shape), v[t + 1]), (t, k)
     replay.close()
+
+
+def test_maniskills_stock_record_episode_records_our_envs(tmp_path):
+    """ManiSkill's own wrapper, not the project's subclass, stepped with the env's sampled actions."""
+    from mani_skill.utils.wrappers.record import RecordEpisode as StockRecordEpisode
+
+    env = gym.make("CRL-PointNav-v0", split="val", image_size=SIZE, render_mode="rgb_array", max_episode_steps=6)
+    env = StockRecordEpisode(env, str(tmp_path), save_trajectory=True, save_video=True, max_steps_per_video=6)
+    env.action_space.seed(3)
+    env.reset(seed=0)
+    sampled = []
+    for _ in range(6):
+        a = env.action_space.sample()
+        assert env.action_space.contains(a)
+        sampled.append(int(a))
+        _, _, term, trunc, _ = env.step(a)
+        if bool(term.any() or trunc.any()):
+            break
+    env.close()
+    assert (tmp_path / "0.mp4").stat().st_size > 0
+    with h5py.File(next(tmp_path.glob("*.h5"))) as f:
+        assert np.asarray(f["traj_0"]["actions"]).reshape(-1).tolist() == sampled
 
 
 def test_record_episode_inside_maniskill_vector_env(tmp_path):
