@@ -8,6 +8,11 @@ Switching a new file to WAL is the one step SQLite answers "locked" at once inst
 ``connect`` retries that step until ``BUSY_SECONDS`` have passed.
 Each row keeps its provenance: the weights' sha256, the code version, the profile, the suite
 version, the date, and every metric (JSON).
+
+What is committed is text: every write also rewrites ``<db>.jsonl`` beside the database (one row per
+line, in id order, keys sorted: :func:`dump`), so a change to the board is a readable diff; a
+database that is missing (a fresh clone: the ``.sqlite`` file is not in git) is rebuilt from that
+file on first use (:func:`connect`), ids and dates kept.
 """
 
 from __future__ import annotations
@@ -45,10 +50,47 @@ class StoreError(ValueError):
     """A request the database cannot satisfy (an unknown id, a name clash); the message says why."""
 
 
+def text_path(path: str | Path) -> Path:
+    """The committed text mirror of the database at ``path``: ``<path without suffix>.jsonl``."""
+    return Path(path).with_suffix(".jsonl")
+
+
+def dump(path: str | Path) -> Path:
+    """Write every row of the database at ``path`` to its text mirror (atomically); returns its path."""
+    from crl_bench.files import atomic_write_bytes
+
+    lines = [json.dumps({**r, "metrics": r["metrics"]}, sort_keys=True) for r in rows(path)]
+    out = text_path(path)
+    atomic_write_bytes(out, ("\n".join(lines) + "\n" if lines else "").encode())
+    return out
+
+
+def _restore(con: sqlite3.Connection, text: Path) -> None:
+    """Fill a new, empty database from its text mirror (ids and dates as they were)."""
+    con.execute("BEGIN IMMEDIATE")
+    try:
+        for n, line in enumerate(text.read_text().splitlines(), 1):
+            if not line.strip():
+                continue
+            try:
+                r = json.loads(line)
+                values = [r[c] if c != "metrics" else json.dumps(r[c], sort_keys=True) for c in COLUMNS]
+            except (ValueError, KeyError) as e:
+                raise StoreError(f"{text}, line {n}: not a leaderboard row ({e}); restore the file from git") from None
+            con.execute(f"INSERT INTO submissions ({', '.join(COLUMNS)}) VALUES ({', '.join('?' * len(COLUMNS))})",
+                        values)
+        con.execute("COMMIT")
+    except BaseException:
+        con.execute("ROLLBACK")
+        raise
+
+
 def connect(path: str | Path) -> sqlite3.Connection:
-    """Open (creating) the database at ``path`` in WAL mode."""
+    """Open (creating) the database at ``path`` in WAL mode; a new one is filled from its text mirror
+    (:func:`text_path`) where that exists."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    fresh = not path.exists() and text_path(path).is_file()
     con = sqlite3.connect(path, timeout=BUSY_SECONDS, isolation_level=None)
     deadline = time.monotonic() + BUSY_SECONDS
     while True:
@@ -56,6 +98,14 @@ def connect(path: str | Path) -> sqlite3.Connection:
             if con.execute("PRAGMA journal_mode").fetchone()[0] != "wal":
                 con.execute("PRAGMA journal_mode=WAL")
             con.execute(SCHEMA)
+            if fresh and con.execute("SELECT COUNT(*) FROM submissions").fetchone()[0] == 0:
+                try:
+                    _restore(con, text_path(path))
+                except BaseException:  # leave no empty database behind: the next call tries the text again
+                    con.close()
+                    for f in (path, Path(f"{path}-wal"), Path(f"{path}-shm")):
+                        f.unlink(missing_ok=True)
+                    raise
             return con
         except sqlite3.OperationalError as e:
             if "locked" not in str(e):
@@ -70,7 +120,17 @@ def connect(path: str | Path) -> sqlite3.Connection:
 
 def add(path: str | Path, row: dict) -> int:
     """Insert a finished submission's row (``COLUMNS`` but ``id``/``created``); returns its id.
-    The same name, weights and suite version again returns the existing row's id unchanged."""
+    The same name, weights and suite version again returns the existing row's id unchanged. The
+    text mirror is rewritten after the insert, under a lock all writers take."""
+    from crl_bench.files import exclusive
+
+    with exclusive(Path(str(path) + ".lock"), f"a write to {path}"):
+        row_id = _add(path, row)
+        dump(path)
+    return row_id
+
+
+def _add(path: str | Path, row: dict) -> int:
     with closing(connect(path)) as con:
         con.execute("BEGIN IMMEDIATE")
         try:
@@ -93,7 +153,7 @@ def add(path: str | Path, row: dict) -> int:
 
 def rows(path: str | Path, suite_version: str | None = None) -> list[dict]:
     """Every row (of one suite version), metrics decoded."""
-    if not Path(path).exists():
+    if not Path(path).exists() and not text_path(path).is_file():
         return []
     with closing(connect(path)) as con:
         query = "SELECT * FROM submissions" + (" WHERE suite_version=?" if suite_version else "") + " ORDER BY id"
@@ -102,7 +162,11 @@ def rows(path: str | Path, suite_version: str | None = None) -> list[dict]:
 
 
 def remove(path: str | Path, row_id: int) -> None:
-    """Delete row ``row_id``; StoreError when there is none."""
-    with closing(connect(path)) as con:
-        if con.execute("DELETE FROM submissions WHERE id=?", (int(row_id),)).rowcount == 0:
-            raise StoreError(f"no submission with id {row_id} in {path} (crl-bench leaderboard show lists them)")
+    """Delete row ``row_id`` (and rewrite the text mirror); StoreError when there is none."""
+    from crl_bench.files import exclusive
+
+    with exclusive(Path(str(path) + ".lock"), f"a write to {path}"):
+        with closing(connect(path)) as con:
+            if con.execute("DELETE FROM submissions WHERE id=?", (int(row_id),)).rowcount == 0:
+                raise StoreError(f"no submission with id {row_id} in {path} (crl-bench leaderboard show lists them)")
+        dump(path)

@@ -85,6 +85,29 @@ def _row(name, metrics):
             "suite_version": "v", "metrics": metrics}
 
 
+def test_the_committed_text_mirror_rebuilds_the_database(tmp_path):
+    """Every write rewrites <db>.jsonl (one row per line, a readable diff); a clone without the
+    .sqlite file gets the same rows back from it, ids and dates kept; a damaged line is named."""
+    db = tmp_path / "lb.sqlite"
+    store.add(db, _row("a", {"m": 0.5, "_se": {"m": 0.01}}))
+    store.add(db, _row("b", {"m": 0.25}))
+    store.remove(db, 1)
+    store.add(db, _row("c", {"m": 0.75}))
+    text = store.text_path(db).read_text().splitlines()
+    before = store.rows(db)
+    assert [json.loads(line)["name"] for line in text] == ["b", "c"] == [r["name"] for r in before]
+    for f in tmp_path.glob("lb.sqlite*"):
+        f.unlink()
+    assert store.rows(db) == before  # rebuilt from the text: ids 2 and 3, their dates
+    assert store.add(db, _row("d", {})) == 4
+    store.text_path(db).write_text("{not json\n")
+    for f in tmp_path.glob("lb.sqlite*"):
+        f.unlink()
+    with pytest.raises(store.StoreError, match="line 1: not a leaderboard row"):
+        store.rows(db)
+    assert not db.exists()  # no empty board left behind
+
+
 def _writer(db, k):
     for i in range(10):
         store.add(db, _row(f"w{k}-{i}", {"m": float(i)}))
