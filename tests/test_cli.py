@@ -109,3 +109,16 @@ def test_run_takes_pretrain_and_downstream_fields(monkeypatch):
                  "--downstream.normalize-advantages"]) == 0
     assert seen["grid"].pretrain_overrides == {"min_steps_per_house": 3}
     assert seen["grid"].downstream_overrides == {"lr": 1e-4, "normalize_advantages": True}
+
+
+def test_run_prints_reference_rows_and_what_small_objectnav_can_show(monkeypatch, capsys):
+    import crl_bench.harness.run
+    from crl_bench.harness.references import WHAT_IT_SHOWS
+
+    monkeypatch.setattr(crl_bench.harness.run, "run", lambda grid: "the user's table")
+    assert main(["run", "--method", "crl", "--task", "objectnav"]) == 0
+    out = capsys.readouterr().out
+    assert out.index("the user's table") < out.index("Reference rows") < out.index(WHAT_IT_SHOWS)
+    assert "random agent (reference) | no policy" in out and "scratch (reference) | this run's" in out
+    assert main(["run", "--method", "crl", "--task", "pointnav", "--profile", "smoke"]) == 0
+    assert "Reference rows" not in capsys.readouterr().out  # references are small-profile cells
