@@ -141,27 +141,26 @@ def run(method: list[str] = ["crl"], task: list[str] = ["objectnav"],  # noqa: B
         il_walks: the imitation cells' shared cache of the oracle's walks of the train episodes
             (rendered once, encoded by each cell; default <out>/il_walks).
     """
-    from crl_bench.harness.run import Grid
+    from crl_bench.harness.run import Grid, plan
     from crl_bench.harness.run import run as run_grid
     from crl_bench.rl.distributed import context
 
-    table = run_grid(Grid(method, task, profile, seeds, encoder, out, freeze=not no_freeze, weights=weights,
-                          image_size=image_size, pretrain_seeds=pretrain_seeds, probe_data=probe_data, videos=video,
-                          wandb=wandb, learners=tuple(learner), pretrain_overrides=set_fields(pretrain_config),
-                          downstream_overrides=set_fields(downstream_config), il_overrides=set_fields(il_config),
-                          il_walks=il_walks))
+    grid = Grid(method, task, profile, seeds, encoder, out, freeze=not no_freeze, weights=weights,
+                image_size=image_size, pretrain_seeds=pretrain_seeds, probe_data=probe_data, videos=video,
+                wandb=wandb, learners=tuple(learner), pretrain_overrides=set_fields(pretrain_config),
+                downstream_overrides=set_fields(downstream_config), il_overrides=set_fields(il_config),
+                il_walks=il_walks)
+    table = run_grid(grid)
     if context().is_main:  # under torchrun, rank 0 reports
         print(table)
-        rl_tasks = [t for t in task if t in ("objectnav", "imagenav", "pointnav")] if "rl" in learner else []
-        if profile == "small" and rl_tasks:
+        rl = next((kind for kind in plan(grid) if kind.name == "rl"), None)
+        if profile == "small" and rl is not None:
             from crl_bench.harness.references import WHAT_IT_SHOWS, reference_table
-            from crl_bench.profiles import get_downstream_profile
 
-            refs = reference_table(rl_tasks, {t: get_downstream_profile(profile, t, **set_fields(downstream_config))
-                                              for t in rl_tasks})
+            refs = reference_table(rl.tasks, {t: rl.config(grid, rl.methods[0], t) for t in rl.tasks})
             if refs:
                 print(f"\n{refs}")
-            if set(rl_tasks) & {"objectnav", "imagenav"}:
+            if set(rl.tasks) & {"objectnav", "imagenav"}:
                 print(f"\n{WHAT_IT_SHOWS}")
         wrote = ((["results.md", "results.csv", "results.json", "training_curves.png"]
                   if "rl" in learner and any(t != "probe" for t in task) else [])

@@ -4,7 +4,8 @@
 :class:`~crl_bench.profiles.DownstreamConfig`) into a dataclass of the same fields, each optional
 with default ``None`` ("the profile's value") and the field's docstring as its help, so tyro makes a
 flag of each (``crl-bench pretrain --min-steps-per-house 0``, ``crl-bench run --downstream.lr 1e-4``)
-without writing any default a second time. :func:`set_fields` picks the flags a user gave.
+without writing any default a second time. :func:`set_fields` picks the flags a user gave;
+:func:`differences` compares a config with one saved as JSON.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import ast
 import dataclasses
 import functools
 import inspect
+import json
 import textwrap
 import typing
 from typing import Annotated
@@ -76,3 +78,17 @@ def expand_bool_flags(argv: list[str], names: set[str]) -> list[str]:
 def set_fields(flags) -> dict:
     """The fields a user set (not None) of a :func:`flags_class` instance."""
     return {k: v for k, v in dataclasses.asdict(flags).items() if v is not None}
+
+
+def differences(config, recorded: dict) -> list[str]:
+    """The fields of the config dataclass ``config`` whose value in ``recorded`` (the config saved
+    as JSON) differs from this one's, in field order. A field missing there (saved before it
+    existed) counts as its default; values compare as JSON (a tuple equals the list it was saved as)."""
+    def as_json(value):
+        return json.loads(json.dumps(value, default=str))
+
+    fields = dataclasses.fields(config)
+    defaults = as_json({f.name: f.default if f.default is not dataclasses.MISSING else f.default_factory()
+                        for f in fields})
+    now = as_json(dataclasses.asdict(config))
+    return [f.name for f in fields if recorded.get(f.name, defaults[f.name]) != now[f.name]]

@@ -87,7 +87,7 @@ class Grid:
 
     def pretrain_dir(self, method: str, seed: int = 0) -> Path:
         """Where the grid keeps the pretraining run of a method and pretraining seed."""
-        return pretrain_dir(method, self.profile, self.out, seed)
+        return self.out / "pretrain" / (f"{method}-{self.profile}" + (f"-s{seed}" if seed else ""))
 
     def encoder_dir(self, method: str, seed: int = 0) -> Path | None:
         """The encoder checkpoint directory a method's cells load (None for scratch): ``encoder``,
@@ -106,11 +106,6 @@ class Grid:
             cfg = get_profile(self.profile, method=method, seed=seed, **overrides)
             run_pretraining(cfg, run_dir, resume=True, weights=self.weights, progress=self.progress)
         return run_dir / "encoder"
-
-
-def pretrain_dir(method: str, profile: str, out: Path, seed: int = 0) -> Path:
-    """Where ``run`` keeps the pretraining run of a method and pretraining seed."""
-    return Path(out) / "pretrain" / (f"{method}-{profile}" + (f"-s{seed}" if seed else ""))
 
 
 @dataclass

@@ -38,15 +38,19 @@ class RLCells:
     def __init__(self, methods: list[str], tasks: list[str]):
         self.methods, self.tasks = methods, tasks
 
+    @staticmethod
+    def config(grid: Grid, method: str, task: str):
+        """The downstream config of the grid's (method, task) cells (their seed aside)."""
+        overrides = {"freeze_encoder": grid.freeze, "wandb": grid.wandb, **grid.downstream_overrides, "method": method}
+        if grid.image_size is not None:
+            overrides["image_size"] = grid.image_size
+        return get_downstream_profile(grid.profile, task, **overrides)
+
     def cells(self, grid: Grid) -> Iterator[Cell]:
         for method in self.methods:
             enc_dir = grid.encoder_dir(method)
             for task in self.tasks:
-                overrides = {"freeze_encoder": grid.freeze, "wandb": grid.wandb, **grid.downstream_overrides,
-                             "method": method}
-                if grid.image_size is not None:
-                    overrides["image_size"] = grid.image_size
-                cfg = get_downstream_profile(grid.profile, task, **overrides)
+                cfg = self.config(grid, method, task)
                 tag = method if grid.freeze or method == "scratch" else f"{method}-nofreeze"
                 for seed in range(grid.seeds if grid.seeds is not None else cfg.seeds):
                     cell_dir, cell_cfg = grid.out / "cells" / tag / task / f"seed{seed}", cfg.replace(seed=seed)

@@ -8,10 +8,9 @@ Found beside the package in a clone (an installed wheel has no ``baselines/``: n
 
 from __future__ import annotations
 
-import json
-from dataclasses import asdict, fields
 from pathlib import Path
 
+from crl_bench.config_flags import differences
 from crl_bench.files import load_json
 
 REFERENCE_DIR = Path(__file__).resolve().parents[2] / "baselines" / "downstream_small"
@@ -30,12 +29,8 @@ WHAT_IT_SHOWS = ("At the small profile ObjectNav and ImageNav RL separate no enc
 
 
 def _differences(reference: dict, cfg) -> list[str]:
-    """The settings in which a reference cell's ``config.json`` differs from ``cfg`` (a field the
-    reference lacks counts as the config class's default)."""
-    now = json.loads(json.dumps(asdict(cfg), default=str))
-    defaults = json.loads(json.dumps({f.name: f.default for f in fields(cfg) if not callable(f.default)},
-                                     default=str))
-    return sorted(k for k in now if k not in NOT_SETTINGS and reference.get(k, defaults.get(k)) != now[k])
+    """The settings in which a reference cell's ``config.json`` differs from ``cfg``."""
+    return [k for k in differences(cfg, reference) if k not in NOT_SETTINGS]
 
 
 def reference_table(tasks: list[str], configs: dict, root: Path = REFERENCE_DIR) -> str | None:

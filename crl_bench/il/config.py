@@ -100,8 +100,9 @@ class ILConfig:
     def differences(self, recorded: dict) -> list[str]:
         """The fields whose value in ``recorded`` (a config saved as a dict) differs from this one's; a
         field missing there (saved before it existed) counts as its default."""
-        defaults = {f.name: f.default for f in dataclasses.fields(self)}
-        return [k for k, v in dataclasses.asdict(self).items() if recorded.get(k, defaults[k]) != v]
+        from crl_bench.config_flags import differences  # (tyro, which it imports, only when asked)
+
+        return differences(self, recorded)
 
     def replace(self, **changes) -> ILConfig:
         """A copy with ``changes`` (validated again)."""

@@ -59,7 +59,7 @@ def dump(path: str | Path) -> Path:
     """Write every row of the database at ``path`` to its text mirror (atomically); returns its path."""
     from crl_bench.files import atomic_write_bytes
 
-    lines = [json.dumps({**r, "metrics": r["metrics"]}, sort_keys=True) for r in rows(path)]
+    lines = [json.dumps(r, sort_keys=True) for r in rows(path)]
     out = text_path(path)
     atomic_write_bytes(out, ("\n".join(lines) + "\n" if lines else "").encode())
     return out
