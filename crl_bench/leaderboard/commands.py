@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Annotated, Literal
 
@@ -20,7 +21,7 @@ DEFAULT_WORK = Path("leaderboard/work")
 def leaderboard(action: Annotated[Literal["check", "submit", "show", "remove", "page"], tyro.conf.Positional],
                 target: Annotated[str | None, tyro.conf.Positional] = None,
                 name: str | None = None, suite: str = "small", db: Path = DEFAULT_DB, work: Path = DEFAULT_WORK,
-                out: Path = Path("leaderboard/page"), baseline: bool = False) -> int:
+                out: Path = Path("leaderboard/page"), baseline: bool = False, jobs: int = 0) -> int:
     """The leaderboard: validate, evaluate and rank submitted encoders (no submitted code runs).
 
     Args:
@@ -35,6 +36,8 @@ def leaderboard(action: Annotated[Literal["check", "submit", "show", "remove", "
         work: the evaluation's working directory (finished cells are resumed).
         out: the page's directory (page).
         baseline: mark the row as a baseline of ``baselines/`` (submit).
+        jobs: imitation cells evaluated side by side, one process each (submit; 0: one per CPU
+            core). Any value gives the same numbers.
     """
     s = get_suite(suite)
     if action in ("check", "submit"):
@@ -52,8 +55,10 @@ def leaderboard(action: Annotated[Literal["check", "submit", "show", "remove", "
         from crl_bench.leaderboard.suite import evaluate
         from crl_bench.probes.data import code_version
 
+        if jobs < 0:
+            raise ValueError(f"--jobs must be >= 0 (0: one per CPU core), got {jobs}")
         code = code_version()
-        metrics = evaluate(sub, s, work, code_version=code)
+        metrics = evaluate(sub, s, work, code_version=code, jobs=jobs or os.cpu_count() or 1)
         row_id = store.add(db, {"name": name, "sha256": sub.sha256, "architecture": sub.architecture,
                                 "input_size": sub.input_size, "code_version": code, "profile": s.profile,
                                 "suite_version": s.version, "baseline": baseline, "metrics": metrics})

@@ -14,6 +14,7 @@ under a lock of its own.
 
 from __future__ import annotations
 
+import contextlib
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -120,7 +121,7 @@ def _check_code_version(cell_root: Path, code_version: str, finished: int) -> No
 
 
 def evaluate(submission, suite: Suite, work: str | Path, progress: bool = True,
-             code_version: str | None = None) -> dict[str, float]:
+             code_version: str | None = None, jobs: int = 1) -> dict[str, float]:
     """Every metric of ``submission`` (a validated :class:`~crl_bench.leaderboard.validate.Submission`)
     on ``suite``: ``<task>_<metric>`` means over the seeds (their standard errors under
     :data:`SE_KEY`), ``probe_<task>`` probe primaries (their 95% intervals under :data:`INTERVAL_KEY`).
@@ -129,17 +130,19 @@ def evaluate(submission, suite: Suite, work: str | Path, progress: bool = True,
     cell resumes from its training checkpoint. Says how many were finished before it starts.
     ``code_version`` (default: :func:`crl_bench.probes.data.code_version`) must be the one that
     computed the finished cells (:class:`EvaluationError` otherwise). Waits while another process
-    evaluates the same weights on the same suite."""
+    evaluates the same weights on the same suite. ``jobs`` > 1 runs the imitation cells in that many
+    processes at once (the probes beside them, in this one): the same numbers, each cell with one torch
+    thread either way (:func:`_imitation`)."""
     from crl_bench.probes.data import code_version as current_code_version
 
     code_version = code_version or current_code_version()
     cell_root = Path(work) / submission.sha256 / suite.version
     with exclusive(cell_root / ".lock", f"the evaluation of {submission.sha256[:16]} on suite {suite.version}"):
-        return _evaluate(submission, suite, Path(work), cell_root, progress, code_version)
+        return _evaluate(submission, suite, Path(work), cell_root, progress, code_version, jobs)
 
 
 def _evaluate(submission, suite: Suite, work: Path, cell_root: Path, progress: bool,
-              code_version: str) -> dict[str, float]:
+              code_version: str, jobs: int = 1) -> dict[str, float]:
     from crl_bench.harness.downstream import run_cell
     from crl_bench.harness.evaluate import metric_keys
     from crl_bench.profiles import get_downstream_profile
@@ -155,14 +158,44 @@ def _evaluate(submission, suite: Suite, work: Path, cell_root: Path, progress: b
         cfg = get_downstream_profile(suite.profile, task, method="submission", image_size=suite.input_size)
         cells = [run_cell(cfg.replace(seed=s), submission.path, next(todo), progress=progress) for s in suite.seeds]
         _add_over_seeds(metrics, [{f"{task}_{m}": c[m] for m in metric_keys(task)} for c in cells])
+    il_cells = [(task, s, next(todo)) for task in suite.il_tasks for s in suite.il_seeds]
+    with _imitation_runner(min(jobs, len(il_cells))) as run:
+        side_by_side = jobs > 1 and len(il_cells) > 1  # progress bars of several processes would interleave
+        pending = [run(submission, suite, task, s, work, d, progress and not side_by_side) for task, s, d in il_cells]
+        if suite.probes:  # beside the imitation cells when they run in other processes
+            probe, intervals = _probe(submission, suite, work, next(todo))
+        il = [_result(p, d, progress) for p, (_, _, d) in zip(pending, il_cells)]
     for task in suite.il_tasks:
-        _add_over_seeds(metrics, [_imitation(submission, suite, task, s, work, next(todo), progress)
-                                  for s in suite.il_seeds])
+        _add_over_seeds(metrics, [c for (t, _, _), c in zip(il_cells, il) if t == task])
     if suite.probes:
-        probe, intervals = _probe(submission, suite, work, next(todo))
         metrics.update(probe)
         metrics[INTERVAL_KEY] = intervals
     return metrics
+
+
+def _result(cell, cell_dir: Path, progress: bool) -> dict[str, float]:
+    """A cell's metrics: ``cell`` itself, or the result of its future (said when it is done)."""
+    if not hasattr(cell, "result"):
+        return cell
+    out = cell.result()
+    if progress:
+        print(f"imitation cell {cell_dir} finished", flush=True)
+    return out
+
+
+@contextlib.contextmanager
+def _imitation_runner(jobs: int):
+    """A function that runs one imitation cell (:func:`_imitation`'s arguments): at once in this
+    process (``jobs`` <= 1, it returns the cell), or in a pool of ``jobs`` spawned processes (it
+    returns a future). Spawned, not forked: a forked child would inherit this process's renderer."""
+    if jobs <= 1:
+        yield _imitation
+        return
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+        yield lambda *args: pool.submit(_imitation, *args)
 
 
 def _add_over_seeds(metrics: dict, cells: list[dict[str, float]]) -> None:
@@ -178,13 +211,21 @@ def _add_over_seeds(metrics: dict, cells: list[dict[str, float]]) -> None:
 def _imitation(submission, suite: Suite, task: str, seed: int, work: Path, cell_dir: Path,
                progress: bool) -> dict[str, float]:
     """One imitation cell: ``{<task>_bc_<split>_<metric>: value}``. The oracle's walks of the task's
-    ``train`` episodes are rendered once into ``<work>/il_walks`` and shared by every submission."""
+    ``train`` episodes are rendered once into ``<work>/il_walks`` and shared by every submission.
+    One torch thread, whether the cells run one by one or side by side (the same arithmetic)."""
+    import torch
+
     from crl_bench.harness.imitation import run_il_cell
     from crl_bench.profiles import get_il_profile
 
     cfg = get_il_profile(suite.profile, task, IL_LEARNER, seed=seed, image_size=suite.input_size)
-    cell = run_il_cell(cfg, "submission", submission.path, cell_dir, submission.architecture, progress=progress,
-                       walks_dir=work / "il_walks")
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        cell = run_il_cell(cfg, "submission", submission.path, cell_dir, submission.architecture, progress=progress,
+                           walks_dir=work / "il_walks")
+    finally:
+        torch.set_num_threads(threads)
     return {f"{task}_{IL_LEARNER}_{split}_{m}": float(v) for split, ms in cell["splits"].items()
             for m, v in ms.items() if isinstance(v, (int, float))}
 

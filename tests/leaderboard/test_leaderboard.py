@@ -255,3 +255,23 @@ def test_an_imitation_suite_ranks_by_its_cells_and_older_versions_keep_their_pag
     assert f"href='{old}.html'" in index and "il" in index
     assert "old" in (tmp_path / "page" / f"{old}.md").read_text()  # the older version's rows, under it
     capsys.readouterr()
+
+
+def test_imitation_cells_side_by_side_give_the_numbers_of_one_by_one(tmp_path, capsys):
+    import shutil
+
+    sub = encoder_dir(tmp_path / "sub")
+    rows = {}
+    for jobs in (2, 1):  # the walks rendered by the first run, shared with the second (as on the board)
+        db, work = tmp_path / f"lb{jobs}.sqlite", tmp_path / f"work{jobs}"
+        if jobs == 1:
+            shutil.copytree(tmp_path / "work2" / "il_walks", work / "il_walks")
+        assert main(["leaderboard", "submit", str(sub), "--name", f"jobs{jobs}", "--suite", "smoke-il",
+                     "--db", str(db), "--work", str(work), "--jobs", str(jobs)]) == 0
+        (rows[jobs],) = store.rows(db, get_suite("smoke-il").version)
+    assert rows[2]["metrics"] == rows[1]["metrics"]
+    assert len(rows[1]["metrics"]["_se"]) > 0  # several seeds' cells were there to compare
+    capsys.readouterr()
+    assert main(["leaderboard", "submit", str(sub), "--name", "x", "--suite", "smoke-il", "--jobs", "-1",
+                 "--db", str(tmp_path / "x.sqlite"), "--work", str(tmp_path / "x")]) != 0
+    assert "--jobs must be >= 0" in capsys.readouterr().err
