@@ -272,10 +272,31 @@ def probe_data(out: Path = Path("runs/probe_data"), image_size: int = 64, seed: 
     return 0
 
 
+def export_onnx(encoder: Path, out: Path, opset: int = 17) -> int:
+    """Export an encoder checkpoint (safetensors + manifest) as one ONNX file the leaderboard takes.
+
+    Args:
+        encoder: the encoder directory (or a run directory holding encoder/).
+        out: the ONNX file to write.
+        opset: the ONNX opset (GroupNorm needs 17-20 for onnxruntime).
+    """
+    from crl_bench.checkpoint import load_encoder
+    from crl_bench.models.onnx_encoder import export_onnx as export
+
+    src = encoder / "encoder" if (encoder / "encoder" / "manifest.json").is_file() else encoder
+    enc, manifest = load_encoder(src)
+    if manifest["architecture"] == "onnx":
+        raise ValueError(f"{encoder} is already an ONNX file")
+    path = export(enc, out, int(manifest["input_size"]), opset=opset)
+    print(f"wrote {path} ({manifest['architecture']}, {manifest['input_size']} px, opset {opset}): "
+          f"python leaderboard/submit.py check {path}")
+    return 0
+
+
 COMMANDS = {
     "doctor": doctor, "scene": scene, "episodes": episodes, "evaluate": evaluate,
     "pretrain": pretrain, "plot-pretrain": plot_pretrain, "run": run, "table": table, "plot": plot,
-    "probe": probe, "probe-data": probe_data, "leaderboard": leaderboard,
+    "probe": probe, "probe-data": probe_data, "leaderboard": leaderboard, "export-onnx": export_onnx,
 }
 
 

@@ -122,3 +122,27 @@ def test_run_prints_reference_rows_and_what_small_objectnav_can_show(monkeypatch
     assert "random agent (reference) | no policy" in out and "scratch (reference) | this run's" in out
     assert main(["run", "--method", "crl", "--task", "pointnav", "--profile", "smoke"]) == 0
     assert "Reference rows" not in capsys.readouterr().out  # references are small-profile cells
+
+
+def test_export_onnx_writes_a_file_the_leaderboard_accepts_with_the_same_features(tmp_path, capsys):
+    import torch
+    from tolerance import accumulation_atol, layer_fan_ins
+
+    from crl_bench.checkpoint import load_encoder, save_encoder
+    from crl_bench.leaderboard.validate import check
+    from crl_bench.models.encoders import make_encoder
+
+    torch.manual_seed(0)
+    save_encoder(tmp_path / "enc", make_encoder("small_cnn", 64), {"method": "mine"})
+    out = tmp_path / "enc.onnx"
+    assert main(["export-onnx", "--encoder", str(tmp_path / "enc"), "--out", str(out)]) == 0
+    assert f"submit.py check {out}" in capsys.readouterr().out
+    assert check(out, input_sizes=(64,)).architecture == "onnx"
+    (torch_enc, _), (onnx_enc, _) = load_encoder(tmp_path / "enc"), load_encoder(out)
+    x = torch.rand(4, 3, 64, 64, generator=torch.Generator().manual_seed(1))
+    with torch.no_grad():
+        ref = torch_enc(x)
+    atol = accumulation_atol(layer_fan_ins(torch_enc), float(ref.abs().max()))
+    torch.testing.assert_close(onnx_enc(x), ref, rtol=0, atol=atol)
+    assert main(["export-onnx", "--encoder", str(out), "--out", str(tmp_path / "again.onnx")]) == 2  # named error
+    assert "already an ONNX file" in capsys.readouterr().err

@@ -5,6 +5,7 @@ operators run by onnxruntime; no submitted code runs."""
 from __future__ import annotations
 
 import hashlib
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -13,6 +14,19 @@ import torch
 from crl_bench.checkpoint import ENCODER_FILE, MANIFEST_FILE, CheckpointError, load_encoder
 
 MAX_BYTES = 512 * 2**20
+FRAME_BUDGET_S = 0.025
+"""Most seconds an ONNX encoder may take per frame at the suite's size on one CPU thread, timed when
+it is checked, on the machine that checks it: a ResNet50 at 64 px takes 9-13 ms on a 2-core AMD
+EPYC; at the budget, encoding a ``small`` submission's ~150k frames alone takes about an hour."""
+BUDGET_FRAMES = 16
+"""Frames of the check's timed batch."""
+BATCH_CHECK_FRAMES = 4
+"""Frames of that batch encoded again one at a time, to compare."""
+BATCH_RTOL = 1e-3
+"""How far (a share of the largest feature) a frame's features may move between a batch of one and
+a batch of :data:`BUDGET_FRAMES`: float rounding of batched kernels moves it by 0 to ~1e-6 (0 for
+every registered encoder exported and run by onnxruntime on a 2-core AMD EPYC), batch statistics
+(a BatchNorm exported in training mode) move it by ~1."""
 """Largest ``encoder.safetensors`` accepted (a ResNet50 is ~100 MB)."""
 MAX_MANIFEST_BYTES = 2**20
 """Largest ``manifest.json`` accepted."""
@@ -70,10 +84,13 @@ def check(path: str | Path, input_sizes: tuple[int, ...] | None = None) -> Submi
     return Submission(path, sha, str(meta["architecture"]), int(meta["input_size"]), meta)
 
 
-def check_onnx_submission(path: Path, input_sizes: tuple[int, ...] | None = None) -> Submission:
+def check_onnx_submission(path: Path, input_sizes: tuple[int, ...] | None = None,
+                          frame_budget_s: float = FRAME_BUDGET_S) -> Submission:
     """Validate an ONNX encoder file (:func:`crl_bench.models.onnx_encoder.check_onnx`: one file, no
-    external data, default-domain operators, an accepted opset, ``(B, 3, S, S)`` in, ``(B, D)`` out),
-    then run it once on a probe batch: finite features of the declared size."""
+    external data, default-domain operators of the allow-list, an accepted opset, ``(B, 3, S, S)``
+    in, ``(B, D)`` out), then run it on a batch of :data:`BUDGET_FRAMES` frames (noise, black, grey,
+    white): finite features of the declared size, at most ``frame_budget_s`` a frame, and the
+    features of a frame alone those it has in the batch (within :data:`BATCH_RTOL`)."""
     from crl_bench.models.onnx_encoder import OnnxEncoder, OnnxEncoderError
 
     def runtime(fn, *args):
@@ -90,8 +107,26 @@ def check_onnx_submission(path: Path, input_sizes: tuple[int, ...] | None = None
     if input_sizes is not None and info.input_size not in input_sizes:
         raise SubmissionError(f"{path}: input size {info.input_size} is not one the suite renders "
                               f"({', '.join(map(str, input_sizes))}); export the encoder at that size")
-    probe = torch.rand(2, 3, info.input_size, info.input_size, generator=torch.Generator().manual_seed(0))
-    feats = runtime(encoder, probe)
+    size = info.input_size
+    noise = torch.rand(BUDGET_FRAMES - 3, 3, size, size, generator=torch.Generator().manual_seed(0))
+    flat = torch.tensor([0.0, 0.5, 1.0])[:, None, None, None].expand(3, 3, size, size)  # black, grey, white
+    frames = torch.cat([noise, flat])
+    runtime(encoder, frames[:2])  # warm-up: the runtime's first call allocates its buffers
+    t0 = time.perf_counter()
+    feats = runtime(encoder, frames)
+    per_frame = (time.perf_counter() - t0) / len(frames)
     if not torch.isfinite(feats).all():
-        raise SubmissionError(f"invalid submission: {path} gives non-finite features on images in [0, 1]")
+        raise SubmissionError(f"invalid submission: {path} gives non-finite features on images in [0, 1] (noise, "
+                              "black, grey or white frames); make the model finite on every image")
+    if per_frame > frame_budget_s:
+        raise SubmissionError(f"invalid submission: {path} takes {per_frame * 1e3:.1f} ms a frame at {size} px on one "
+                              f"CPU thread, over the {frame_budget_s * 1e3:.0f} ms budget "
+                              "(crl_bench.leaderboard.validate.FRAME_BUDGET_S); submit a smaller model")
+    alone = torch.cat([runtime(encoder, frames[i:i + 1]) for i in range(BATCH_CHECK_FRAMES)])
+    scale = float(feats.abs().max()) or 1.0
+    worst = float((alone - feats[:BATCH_CHECK_FRAMES]).abs().max())
+    if worst > BATCH_RTOL * scale:
+        raise SubmissionError(f"invalid submission: {path}'s features of a frame change with the batch it is in "
+                              f"(by {worst:.3g}, {worst / scale:.1%} of the largest feature); export the model in "
+                              "inference mode (model.eval(): no batch statistics)")
     return Submission(path, info.sha256, "onnx", info.input_size, encoder.manifest())

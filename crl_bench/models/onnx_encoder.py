@@ -9,7 +9,7 @@ naming it and the fix):
   reached, so a file that names one is refused before any runtime sees it, and the runtime is given
   the model's bytes, never a path);
 - operators of the default ONNX domain only (no custom or contrib operators, no model-local
-  functions), at an opset in :data:`OPSETS`;
+  functions), each in :data:`ALLOWED_OPS`, at an opset in :data:`OPSETS`;
 - one input ``(B, 3, S, S)`` float32 RGB in ``[0, 1]`` (the model normalises as it was trained),
   its batch dimension symbolic, ``S`` the suite's image size; one output ``(B, D)`` float32.
 
@@ -36,6 +36,21 @@ OPSETS = (13, 21)
 """The default domain's opset versions accepted (inclusive; what the pinned onnxruntime runs)."""
 DEFAULT_DOMAINS = ("", "ai.onnx")
 """The default ONNX operator domain's names."""
+ALLOWED_OPS = frozenset("""
+    Abs Acos Add And ArgMax ArgMin Asin Atan AveragePool BatchNormalization Cast CastLike Ceil Celu Clip
+    Concat Constant ConstantOfShape Conv ConvTranspose Cos CumSum DepthToSpace Div Dropout Einsum Elu Equal Erf
+    Exp Expand Flatten Floor Gather GatherElements GatherND Gelu Gemm GlobalAveragePool GlobalMaxPool Greater
+    GreaterOrEqual GroupNormalization HardSigmoid HardSwish Identity InstanceNormalization LayerNormalization
+    LeakyRelu Less LessOrEqual Log LogSoftmax LRN MatMul Max MaxPool Mean Min Mish Mod Mul Neg Not Or Pad Pow
+    PRelu Range Reciprocal ReduceL1 ReduceL2 ReduceLogSumExp ReduceMax ReduceMean ReduceMin ReduceProd ReduceSum
+    ReduceSumSquare Relu Reshape Resize Round Selu Shape Sigmoid Sign Sin Size Slice Softmax Softplus Softsign
+    SpaceToDepth Split Sqrt Squeeze Sub Sum Tan Tanh Tile Transpose Trilu Unsqueeze Where Xor
+""".split())
+"""The default-domain operators an encoder may use: arithmetic, convolution, pooling, normalisation,
+activations, attention's matrix products and shape manipulation (what ResNets and ViTs export to).
+Left out: random generators (features must be the same on every call), control flow (If, Loop,
+Scan), sequence, map, optional and string operators, and anything else no image encoder needs;
+each left-out operator is attack surface of the runtime that no encoder pays for."""
 INSTALL = "pip install 'crl-bench[onnx]'"
 
 
@@ -120,6 +135,11 @@ def check_onnx(path: str | Path, input_size: int | None = None, blob: bytes | No
     if domains:
         raise OnnxEncoderError(f"{path} uses operators outside the default ONNX domain ({', '.join(domains)}); "
                                "only standard ONNX operators run here: export without custom or contrib ops")
+    others = sorted({n.op_type for n in model.graph.node} - ALLOWED_OPS)
+    if others:
+        raise OnnxEncoderError(f"{path} uses operators an encoder does not need ({', '.join(others)}); the accepted "
+                               "ones are crl_bench.models.onnx_encoder.ALLOWED_OPS (no random, control-flow, "
+                               "sequence or string operators): export the model without them")
     opsets = {o.domain: o.version for o in model.opset_import}
     opset = next((opsets[d] for d in DEFAULT_DOMAINS if d in opsets), None)
     if opset is None or not OPSETS[0] <= opset <= OPSETS[1]:

@@ -22,14 +22,10 @@ from crl_bench.probes.grids import neighbour_grid
 from crl_bench.probes.imagefolder import load_image_folder
 from crl_bench.probes.linear import LinearProbeConfig
 from crl_bench.probes.report import FLOOR, ProbeRow, bootstrap_gaps, markdown_table, write_report
-from crl_bench.probes.tasks import chance_levels, probe_all
+from crl_bench.probes.tasks import ProbeError, chance_levels, probe_all
 
 __all__ = ["ProbeError", "check_input_size", "describe_data", "ensure_probe_data", "probe_row", "random_init_encoder",
            "resolve_encoder_dir", "run_probe"]
-
-
-class ProbeError(ValueError):
-    """Bad input to ``crl-bench probe`` (no encoders, an encoder the data does not fit)."""
 
 
 def resolve_encoder_dir(path: str | Path) -> Path:

@@ -35,7 +35,11 @@ from crl_bench.probes import labels as L
 from crl_bench.probes import metrics as M
 from crl_bench.probes.linear import LinearProbeConfig, extract_features, fit_linear, knn_scores, place_hits
 
-__all__ = ["PRIMARY", "PROBES", "ProbeTask", "TaskResult", "chance_levels", "probe_all", "register_probe"]
+__all__ = ["PRIMARY", "ProbeError", "PROBES", "ProbeTask", "TaskResult", "chance_levels", "probe_all", "register_probe"]
+
+class ProbeError(ValueError):
+    """Bad input to the probes (no encoders, an encoder the data does not fit, non-finite features)."""
+
 
 PRIMARY = {"images": "top1"}
 """The primary metric of each task (the registered ones join it: :func:`register_probe`)."""
@@ -204,6 +208,11 @@ def probe_all(encoder, sets: dict[str, dict[str, np.ndarray]], folder=None,
     t0 = time.perf_counter()
     feats = {name: extract_features(encoder, s["frames"]) for name, s in sets.items()}
     folder_feats = extract_features(encoder, folder[1]) if folder is not None else None
+    for name, f in {**feats, **({"image folder": folder_feats} if folder is not None else {})}.items():
+        bad = int((~np.isfinite(f)).any(axis=1).sum())
+        if bad:
+            raise ProbeError(f"the encoder gives non-finite features on {bad} of the {len(f)} frames of the probe "
+                             f"set {name!r}; no probe is fitted on them: make the encoder finite on every image")
     t1 = time.perf_counter()
     out = {name: task.run(feats, sets, cfg) for name, task in PROBES.items()}
     if folder is not None:

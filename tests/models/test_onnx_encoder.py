@@ -95,7 +95,21 @@ def _subgraph(tmp_path):
     return model
 
 
+def _random_op(tmp_path):
+    model = _model()
+    model.graph.node.append(helper.make_node("RandomNormalLike", ["p"], ["noise"]))
+    return model
+
+
+def _then(model, *nodes):
+    """``model`` with its output renamed ``f`` and ``nodes`` computing ``features`` from it."""
+    model.graph.node[-1].output[0] = "f"
+    model.graph.node.extend(nodes)
+    return model
+
+
 @pytest.mark.parametrize("make, match", [
+    (_random_op, "operators an encoder does not need .RandomNormalLike."),
     (_external, "outside the file"),
     (lambda t: _model(domain="com.example.custom"), "outside the default ONNX domain"),
     (lambda t: _model(opset=9), "opset 9"),
@@ -125,3 +139,34 @@ def test_files_that_are_no_model_or_the_wrong_size_are_refused(tmp_path):
         check_onnx(junk)
     with pytest.raises(SubmissionError, match="not one the suite renders"):
         check(_save(_model(), tmp_path), input_sizes=(64,))
+
+
+@pytest.mark.parametrize("nodes, match", [
+    # the batch's mean subtracted: a frame's features depend on the other frames in its batch
+    ([helper.make_node("ReduceMean", ["f"], ["m"], axes=[0], keepdims=1), helper.make_node("Sub", ["f", "m"],
+                                                                                             ["features"])],
+     "change with the batch"),
+    # log of a ReLU's output: -inf on a black frame (a bias-free conv of zeros is exactly 0)
+    ([helper.make_node("Log", ["f"], ["features"])], "non-finite features"),
+])
+def test_a_model_that_runs_badly_is_refused_by_name(tmp_path, nodes, match):
+    with pytest.raises(SubmissionError, match=match):
+        check(_save(_then(_model(), *nodes), tmp_path), input_sizes=(SIZE,))
+
+
+def test_a_model_over_the_time_budget_is_refused(tmp_path):
+    from crl_bench.leaderboard.validate import check_onnx_submission
+
+    path = _save(_model(), tmp_path)
+    assert check_onnx_submission(path, (SIZE,)).architecture == "onnx"  # within the default budget
+    with pytest.raises(SubmissionError, match="over the 0 ms budget"):
+        check_onnx_submission(path, (SIZE,), frame_budget_s=1e-9)
+
+
+def test_every_registered_encoder_exports_within_the_allowed_operators(tmp_path):
+    from crl_bench.models.encoders import ENCODERS
+    from crl_bench.models.onnx_encoder import ALLOWED_OPS
+
+    for name in ENCODERS:
+        path = export_onnx(make_encoder(name, 64).eval(), tmp_path / f"{name}.onnx", 64)
+        assert {n.op_type for n in onnx.load(str(path)).graph.node} <= ALLOWED_OPS, name

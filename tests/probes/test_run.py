@@ -7,7 +7,7 @@ import json
 import pytest
 import torch
 from test_imagefolder import make_folder
-from tiny import tiny_data
+from tiny import TINY, tiny_data
 
 from crl_bench.checkpoint import save_encoder
 from crl_bench.cli import main
@@ -72,3 +72,21 @@ def test_named_errors(encoders, tmp_path, capsys):
                "--image-folder", str(tmp_path / "no-such-folder")])
     assert rc == 2
     assert "image folder" in capsys.readouterr().err
+
+
+def test_an_encoder_with_non_finite_features_is_refused_before_any_probe(tmp_path):
+    import onnx
+    from onnx import TensorProto, helper
+
+    data_dir, _ = tiny_data()
+    size = TINY.image_size
+    nodes = [helper.make_node("GlobalAveragePool", ["image"], ["p"]), helper.make_node("Flatten", ["p"], ["f"]),
+             helper.make_node("Sub", ["f", "f"], ["z"]), helper.make_node("Log", ["z"], ["features"])]  # log 0
+    graph = helper.make_graph(nodes, "enc", [helper.make_tensor_value_info("image", TensorProto.FLOAT,
+                                                                           ["B", 3, size, size])],
+                              [helper.make_tensor_value_info("features", TensorProto.FLOAT, ["B", 3])])
+    path = tmp_path / "inf.onnx"
+    onnx.save_model(helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)], ir_version=8), str(path))
+    with pytest.raises(ProbeError, match="non-finite features on .* frames of the probe set"):
+        run_probe([path], tmp_path / "o", data_dir, random_init_seeds=0, grids=False)
+    assert not (tmp_path / "o" / "probe_results.json").exists()
