@@ -77,14 +77,15 @@ def leaderboard(action: Annotated[Literal["check", "submit", "show", "remove", "
             by_version.setdefault(r["suite_version"], []).append(r)
         rows = by_version.pop(s.version, [])
         primary = {x.version: x.primary for x in SUITES.values()}  # a version no suite names: the current metric
+        shown = {x.version: x.shown for x in SUITES.values()}  # ... and every metric
         older = {v: primary.get(v, s.primary) for v in sorted(by_version)}
-        (out / "leaderboard.md").write_text(P.markdown(rows, s.primary, s.version))
-        print(f"wrote {P.write_page(rows, s.primary, s.version, out / 'index.html', others=older)} and "
+        (out / "leaderboard.md").write_text(P.markdown(rows, s.primary, s.version, s.shown))
+        print(f"wrote {P.write_page(rows, s.primary, s.version, out / 'index.html', older, s.shown)} and "
               f"{out / 'leaderboard.md'}")
         for version, metric in older.items():  # rows of other suite versions stay on the page, under theirs
-            (out / f"{version}.md").write_text(P.markdown(by_version[version], metric, version))
-            P.write_page(by_version[version], metric, version, out / f"{version}.html")
+            (out / f"{version}.md").write_text(P.markdown(by_version[version], metric, version, shown.get(version)))
+            P.write_page(by_version[version], metric, version, out / f"{version}.html", columns=shown.get(version))
             print(f"wrote {out / f'{version}.html'} ({version}'s rows)")
         return 0
-    print(P.markdown(store.rows(db, s.version), s.primary, s.version))
+    print(P.markdown(store.rows(db, s.version), s.primary, s.version, s.shown))
     return 0

@@ -9,7 +9,10 @@ from __future__ import annotations
 
 import html
 import json
+import re
 from pathlib import Path
+
+from crl_bench.bootstrap import mean_se
 
 PROVENANCE = ("id", "name", "sha256", "architecture", "input_size", "code_version", "profile", "suite_version",
               "created", "baseline")
@@ -86,9 +89,46 @@ UNCERTAINTY_NOTE = ("a ± value is the standard error over the seeds; [lo, hi] i
 """What the page and the Markdown say about a cell's uncertainty."""
 
 
-def metric_keys(rows: list[dict]) -> list[str]:
-    """Every metric any row has, sorted (the uncertainty entries, keys starting with ``_``, aside)."""
-    return sorted({k for r in rows for k in r["metrics"] if not k.startswith("_")})
+def metric_keys(rows: list[dict], columns: tuple[str, ...] | None = None) -> list[str]:
+    """The metrics the table shows: ``columns`` (a suite's :attr:`~crl_bench.leaderboard.suite.Suite.shown`,
+    in its order) where some row has them, else every metric any row has, sorted (the uncertainty
+    entries, keys starting with ``_``, aside). The store keeps every metric either way."""
+    have = {k for r in rows for k in r["metrics"] if not k.startswith("_")}
+    return [k for k in columns if k in have] if columns else sorted(have)
+
+
+SEED_NAME = re.compile(r"^(?P<method>.+) \((?P<profile>[^,()]+), seed (?P<seed>\d+)\)$")
+"""How a baseline row of one pretraining seed is named (``crl (small, seed 0)``,
+``baselines/leaderboard/submit_baselines.sh``)."""
+
+
+def over_seeds(rows: list[dict]) -> list[dict]:
+    """One row per method of the baseline rows that :data:`SEED_NAME` names at two or more
+    pretraining seeds: each metric's mean over those seeds' encoders and its standard error across
+    them (``_se``), named ``METHOD (PROFILE, seeds 0,1,2)``, with no id of its own."""
+    groups: dict[tuple[str, str], list[tuple[int, dict]]] = {}
+    for r in rows:
+        m = SEED_NAME.match(r["name"]) if r.get("baseline") else None
+        if m:
+            groups.setdefault((m["method"], m["profile"]), []).append((int(m["seed"]), r))
+    out = []
+    for (method, profile), members in sorted(groups.items()):
+        if len(members) < 2:
+            continue
+        members.sort(key=lambda sr: sr[0])
+        keys = set.intersection(*({k for k in r["metrics"] if not k.startswith("_")} for _, r in members))
+        stats = {k: mean_se([float(r["metrics"][k]) for _, r in members]) for k in sorted(keys)}
+        metrics: dict = {k: st["mean"] for k, st in stats.items()}
+        metrics["_se"] = {k: st["se"] for k, st in stats.items()}
+        seeds = ",".join(str(sd) for sd, _ in members)
+        out.append({"id": "-", "name": f"{method} ({profile}, seeds {seeds})", "baseline": True, "metrics": metrics,
+                    "code_version": ", ".join(sorted({str(r.get("code_version")) for _, r in members})),
+                    "profile": profile, "suite_version": members[0][1].get("suite_version")})
+    return out
+
+
+SEEDS_NOTE = ("each baseline method at several pretraining seeds, one row: the mean over its seeds' encoders, "
+              "± the standard error across them (their own intervals aside)")
 
 
 def cell_text(metrics: dict, key: str) -> str:
@@ -109,11 +149,12 @@ def provenance(row: dict) -> dict:
     return {k: (bool(row.get(k)) if k == "baseline" else row.get(k)) for k in PROVENANCE}
 
 
-def table(rows: list[dict], primary: str) -> tuple[list[str], list[tuple[dict, list[str], list]]]:
+def table(rows: list[dict], primary: str, columns: tuple[str, ...] | None = None
+          ) -> tuple[list[str], list[tuple[dict, list[str], list]]]:
     """The ranked table both outputs show: the column names (``rank``, with ties: :func:`tied_ranks`;
-    ``id``, ``name``, then every metric) and, best first, ``(row, cell texts, sort values)`` (a
-    missing metric: ``-``, ``""``)."""
-    keys = metric_keys(rows)
+    ``id``, ``name``, then the metrics, :func:`metric_keys`) and, best first, ``(row, cell texts,
+    sort values)`` (a missing metric: ``-``, ``""``)."""
+    keys = metric_keys(rows, columns)
     out = []
     order = ranked(rows, primary)
     for r, n in zip(order, tied_ranks(order, primary)):
@@ -127,12 +168,21 @@ def table(rows: list[dict], primary: str) -> tuple[list[str], list[tuple[dict, l
     return ["rank", "id", "name", *keys], out
 
 
-def markdown(rows: list[dict], primary: str, suite_version: str) -> str:
-    """The ranked table in Markdown (the page's table), then each row's provenance."""
-    header, body = table(rows, primary)
+def _markdown_table(header: list[str], body) -> list[str]:
+    return (["| " + " | ".join(header) + " |", "|---:|---:|---|" + "---:|" * (len(header) - 3)]
+            + ["| " + " | ".join(t.replace("|", "\\|") for t in texts) + " |" for _, texts, _ in body])
+
+
+def markdown(rows: list[dict], primary: str, suite_version: str, columns: tuple[str, ...] | None = None) -> str:
+    """The ranked table in Markdown (the page's table), the baselines over their pretraining seeds
+    (:func:`over_seeds`, where there are some), then each row's provenance."""
+    header, body = table(rows, primary, columns)
     lines = [f"Suite {suite_version}; ranked by {primary} (higher is better); {UNCERTAINTY_NOTE}.", "",
-             "| " + " | ".join(header) + " |", "|---:|---:|---|" + "---:|" * (len(header) - 3)]
-    lines += ["| " + " | ".join(t.replace("|", "\\|") for t in texts) + " |" for _, texts, _ in body]
+             *_markdown_table(header, body)]
+    seeds = over_seeds(rows)
+    if seeds:
+        lines += ["", f"Baselines over pretraining seeds ({SEEDS_NOTE}):", "",
+                  *_markdown_table(*table(seeds, primary, columns))]
     if body:
         lines += ["", "Provenance:", "", "| id | sha256 | architecture | input | code version | profile | date |",
                   "|---:|---|---|---:|---|---|---|"]
@@ -142,10 +192,12 @@ def markdown(rows: list[dict], primary: str, suite_version: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def html_page(rows: list[dict], primary: str, suite_version: str, others: dict | None = None) -> str:
+def html_page(rows: list[dict], primary: str, suite_version: str, others: dict | None = None,
+              columns: tuple[str, ...] | None = None) -> str:
     """The page as one self-contained HTML document (inline style and script, nothing fetched);
-    ``others``: suite versions whose rows are on pages of their own (``<version>.html`` beside it)."""
-    header, body = table(rows, primary)
+    ``others``: suite versions whose rows are on pages of their own (``<version>.html`` beside it);
+    ``columns``: the metrics shown (:func:`metric_keys`)."""
+    header, body = table(rows, primary, columns)
     e = html.escape
     links = ("<h2>Other suite versions</h2><ul id='others'>"
              + "".join(f"<li><a href='{e(v)}.html'>{e(v)}</a></li>" for v in others) + "</ul>") if others else ""
@@ -168,15 +220,29 @@ def html_page(rows: list[dict], primary: str, suite_version: str, others: dict |
             f"{len(body)} rows; {e(UNCERTAINTY_NOTE)}. Click a header to sort; hover a name for its provenance, "
             "click a row to show it below.</p>"
             f"<table id='board'><thead><tr>{head}</tr></thead><tbody>{''.join(trs)}</tbody></table>"
+            f"{_seeds_html(rows, primary, columns)}"
             "<h2>Provenance</h2><pre id='provenance'>(click a row)</pre>"
             f"{links}<script>{_SCRIPT}</script></body></html>\n")
 
 
+def _seeds_html(rows: list[dict], primary: str, columns: tuple[str, ...] | None) -> str:
+    """The baselines over their pretraining seeds (:func:`over_seeds`) as a second, static table."""
+    seeds = over_seeds(rows)
+    if not seeds:
+        return ""
+    e = html.escape
+    header, body = table(seeds, primary, columns)
+    head = "".join(f"<th>{e(k)}</th>" for k in header)
+    trs = "".join("<tr>" + "".join(f"<td>{e(t)}</td>" for t in texts) + "</tr>" for _, texts, _ in body)
+    return (f"<h2>Baselines over pretraining seeds</h2><p>{e(SEEDS_NOTE)}.</p>"
+            f"<table id='seeds'><thead><tr>{head}</tr></thead><tbody>{trs}</tbody></table>")
+
+
 def write_page(rows: list[dict], primary: str, suite_version: str, path: str | Path,
-               others: dict | None = None) -> Path:
+               others: dict | None = None, columns: tuple[str, ...] | None = None) -> Path:
     """Write the HTML page (atomically); returns its path."""
     from crl_bench.checkpoint import atomic_write_bytes
 
     path = Path(path)
-    atomic_write_bytes(path, html_page(rows, primary, suite_version, others).encode())
+    atomic_write_bytes(path, html_page(rows, primary, suite_version, others, columns).encode())
     return path

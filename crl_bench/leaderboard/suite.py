@@ -47,11 +47,17 @@ class Suite:
     :mod:`crl_bench.harness.imitation`), evaluated on their ``val_seen`` and ``val_unseen`` episodes."""
     il_seeds: tuple[int, ...] = ()
     """Imitation seeds per task."""
+    shown: tuple[str, ...] = ()
+    """The metrics the page and the Markdown show, in this order (empty: every metric); the store
+    keeps every metric of a row either way."""
 
 
 SUITES = {
     "small": Suite("small", "small-v2", "small", (), (), True, "probe_objects", 64,
-                   il_tasks=("instructionnav",), il_seeds=(0, 1, 2)),
+                   il_tasks=("instructionnav",), il_seeds=(0, 1, 2),
+                   shown=("probe_objects", "probe_room_type", "probe_free_space", "probe_same_place",
+                          *(f"instructionnav_bc_{split}_{m}" for split in ("val_unseen", "val_seen")
+                            for m in ("spl", "success", "ndtw")))),
     "small-rl": Suite("small-rl", "small-v1", "small", ("objectnav", "imagenav"), (0, 1, 2), True, "probe_objects",
                       64),
     "smoke": Suite("smoke", "smoke-v2", "smoke", ("pointnav",), (0, 1), False, "pointnav_softspl", 64),
@@ -187,15 +193,32 @@ def _result(cell, cell_dir: Path, progress: bool) -> dict[str, float]:
 def _imitation_runner(jobs: int):
     """A function that runs one imitation cell (:func:`_imitation`'s arguments): at once in this
     process (``jobs`` <= 1, it returns the cell), or in a pool of ``jobs`` spawned processes (it
-    returns a future). Spawned, not forked: a forked child would inherit this process's renderer."""
+    returns a future). Spawned, not forked: a forked child would inherit this process's renderer.
+    The children start with one OpenMP and MKL thread (their environment): ``torch.set_num_threads``
+    alone left MKL's OpenMP driver a second, spinning thread in each, and two cells side by side ran
+    ~7x slower each than one alone."""
     if jobs <= 1:
         yield _imitation
         return
     import multiprocessing
+    import os
     from concurrent.futures import ProcessPoolExecutor
 
-    with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
-        yield lambda *args: pool.submit(_imitation, *args)
+    saved = {k: os.environ.get(k) for k in THREAD_ENV}
+    os.environ.update(THREAD_ENV)  # read by the children as they are spawned (on submit)
+    try:
+        with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+            yield lambda *args: pool.submit(_imitation, *args)
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+THREAD_ENV = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+"""The environment of the processes that run imitation cells side by side."""
 
 
 def _add_over_seeds(metrics: dict, cells: list[dict[str, float]]) -> None:

@@ -275,3 +275,23 @@ def test_imitation_cells_side_by_side_give_the_numbers_of_one_by_one(tmp_path, c
     assert main(["leaderboard", "submit", str(sub), "--name", "x", "--suite", "smoke-il", "--jobs", "-1",
                  "--db", str(tmp_path / "x.sqlite"), "--work", str(tmp_path / "x")]) != 0
     assert "--jobs must be >= 0" in capsys.readouterr().err
+
+
+def test_baselines_at_several_pretraining_seeds_get_one_row_of_their_mean_and_se(tmp_path):
+    from crl_bench.leaderboard.page import html_page, over_seeds
+
+    rows = [dict(_row(f"crl (small, seed {k})", {"m": v, "n": 1.0, "_interval95": {"m": [v - 0.1, v + 0.1]}}),
+                 id=k + 1, baseline=True) for k, v in enumerate((0.2, 0.4, 0.3))]
+    rows += [dict(_row("random (small, seed 0)", {"m": 0.9}), id=9, baseline=True),  # one seed: no such row
+             dict(_row("crl (small, seed 3)", {"m": 5.0}), id=10, baseline=False),  # not a baseline
+             dict(_row("crl (small, seed 0, ONNX)", {"m": 5.0}), id=11, baseline=True)]  # another name
+    (agg,) = over_seeds(rows)
+    assert agg["name"] == "crl (small, seeds 0,1,2)" and agg["metrics"]["m"] == pytest.approx(0.3)
+    assert agg["metrics"]["_se"]["m"] == pytest.approx(0.1 / 3 ** 0.5)  # std 0.1 over 3 encoders
+    assert "_interval95" not in agg["metrics"]  # the spread across seeds, not the encoders' own intervals
+    md = markdown(rows, "m", "v", columns=("m",))
+    first, rest = md.split("Baselines over pretraining seeds", 1)
+    assert "| n |" not in md and "| m |" in first  # only the suite's shown columns
+    assert "crl (small, seeds 0,1,2)" in rest and "0.300 ± 0.058" in rest and "seeds" not in first.split("\n", 1)[1]
+    assert "<table id='seeds'>" in html_page(rows, "m", "v", columns=("m",))
+    assert "<table id='seeds'>" not in html_page(rows[3:], "m", "v")  # no method at two seeds: no second table
