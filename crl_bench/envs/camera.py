@@ -2,8 +2,13 @@
 
 Builds the houses of the envs (one per sub-scene), a kinematic actor without shapes that carries
 the RGB camera, and renders it with a cache: the scenes are static, so a camera that did not move
-(STOP, a blocked step) returns its last frame. ``render()`` in ``rgb_array`` mode returns the video
-frame of :mod:`crl_bench.envs.render` (agent view beside the map), not a ManiSkill render camera.
+(STOP, a blocked step) returns its last frame. On the CPU the render is pipelined: as soon as the
+camera moves, its picture is submitted (:meth:`HouseCameraMixin.submit_render`; SAPIEN's
+``take_picture`` returns at once and lavapipe rasterises in its own threads), the rest of the step
+(coverage, metrics, the task's Python) runs meanwhile, and the observation collects the picture
+(``get_picture`` waits for what is left). The pictures are the same; only the order changes.
+``render()`` in ``rgb_array`` mode returns the video frame of :mod:`crl_bench.envs.render` (agent
+view beside the map), not a ManiSkill render camera.
 """
 
 from __future__ import annotations
@@ -28,6 +33,7 @@ class HouseCameraMixin:
     def _build_houses(self, houses: list[int]) -> None:
         """Build the houses (indices within the scene split) of the envs and the camera mount."""
         self._render_cache = None  # a new scene: the last frame no longer applies
+        self._submitted_pose = None
         self.loaded_houses = list(houses)
         self.houses = [generate_house(self.scene_split, h, self.HOUSE_CONFIG) for h in houses]
         for i, house in enumerate(self.houses):
@@ -70,6 +76,23 @@ class HouseCameraMixin:
             self.scene._gpu_apply_all()
 
     # ------------------------------------------------------------------ obs / info / reward
+    def _cached(self, pose: torch.Tensor | None) -> bool:
+        cache = getattr(self, "_render_cache", None)
+        return pose is not None and cache is not None and cache[0].shape == pose.shape and torch.equal(cache[0], pose)
+
+    def submit_render(self) -> None:
+        """Start rendering the camera's current view, unless the last frame already shows it (CPU
+        simulation; the GPU path renders in :meth:`render_rgb`). The next :meth:`render_rgb`
+        collects this picture (ManiSkill's ``Camera.get_obs``) instead of taking another."""
+        pose = getattr(self, "_camera_raw_pose", None)
+        if self.gpu_sim_enabled or pose is None or self._cached(pose):
+            return
+        t = time.perf_counter()
+        self.scene.update_render(update_sensors=True, update_human_render_cameras=False)
+        self.capture_sensor_data()  # ManiSkill's: take_picture of each sensor, which returns at once
+        self._submitted_pose = pose.clone()
+        self.render_seconds += time.perf_counter() - t
+
     def render_rgb(self) -> torch.Tensor:
         """Render the agent camera of every env: (N, H, W, 3) uint8 (``render_seconds``, ``render_count``).
 
@@ -77,11 +100,14 @@ class HouseCameraMixin:
         step blocked by a wall) the last frame is returned again instead of rendering it anew.
         """
         pose = getattr(self, "_camera_raw_pose", None)
-        cache = getattr(self, "_render_cache", None)
-        if pose is not None and cache is not None and cache[0].shape == pose.shape and torch.equal(cache[0], pose):
-            return cache[1].clone()
+        if self._cached(pose):
+            return self._render_cache[1].clone()
         t = time.perf_counter()
-        rgb = self._get_obs_sensor_data()["rgb"]["rgb"]
+        submitted, self._submitted_pose = getattr(self, "_submitted_pose", None), None
+        if submitted is not None and torch.equal(submitted, pose):  # taken in submit_render: collect it
+            rgb = self.scene.sensors["rgb"].get_obs(rgb=True, depth=False, position=False, segmentation=False)["rgb"]
+        else:
+            rgb = self._get_obs_sensor_data()["rgb"]["rgb"]
         self.render_seconds += time.perf_counter() - t
         self.render_count += 1
         self._render_cache = (pose.clone(), rgb.clone()) if pose is not None else None

@@ -302,13 +302,15 @@ class NavEnv(StateMixin, GoalFieldsMixin, HouseCameraMixin, BaseEnv):
         return a
 
     def _after_move(self, prev: torch.Tensor | None = None) -> None:
-        """Count the move from ``prev`` (default: no move) in the coverage, extend the paths, move
-        the camera."""
+        """Move the camera and start its picture (:meth:`submit_render`: the rest of the step runs
+        while it renders), count the move from ``prev`` (default: no move) in the coverage, extend
+        the paths."""
+        self._update_camera()
+        self.submit_render()
         self.coverage.update(self.agent_pos if prev is None else prev, self.agent_pos, self.agent_heading)
         if self.render_mode is not None:  # the paths are only drawn (render()); skip the host copy otherwise
             for i, p in enumerate(self.agent_pos.tolist()):
                 self.trajectories[i].append((p[0], p[1]))
-        self._update_camera()
 
     def get_obs(self, info: dict | None = None, unflattened: bool = False):
         obs = {"rgb": self.render_rgb()}
