@@ -130,31 +130,39 @@ class Coverage:
         self.seen = torch.zeros(n, h, w, dtype=torch.bool, device=dev)
         self.rooms_seen = torch.zeros(n, maps.max_rooms, dtype=torch.bool, device=dev)
         self.objects_seen = torch.zeros(n, maps.max_objects, dtype=torch.bool, device=dev)
+        self._last: tuple[torch.Tensor, torch.Tensor] | None = None
+        """The position and heading of the last :meth:`update`: a step that changes neither (a
+        blocked move, a look up or down) adds nothing, and one that keeps the position (a turn)
+        adds only what comes into view."""
+        self._metrics: dict[str, torch.Tensor] | None = None
 
     def reset(self, env_idx: torch.Tensor) -> None:
         """Clear the masks of the envs ``env_idx`` (a new episode)."""
         for k in STATE_KEYS:
             getattr(self, k)[env_idx] = False
+        self.invalidate()
+
+    def invalidate(self) -> None:
+        """Forget the last update's pose and metrics (the masks were changed from outside: a reset, a
+        restored state): the next :meth:`update` counts everything again."""
+        self._last, self._metrics = None, None
 
     @torch.no_grad()
     def update(self, prev: torch.Tensor, pos: torch.Tensor, heading: torch.Tensor) -> None:
         """Count the step of every env from ``prev`` to ``pos`` (N, 2; at most ``max_move`` apart),
-        ending at ``heading`` (N,)."""
+        ending at ``heading`` (N,). The parts a step cannot change are skipped (the masks only
+        grow, and the same pose marks the same cells): all of it where no env's pose changed since
+        the last update, the path (tiles, swept cells, rooms) where no env's position did."""
+        last = self._last
+        same_pos = last is not None and torch.equal(last[0], pos) and torch.equal(prev, pos)
+        if same_pos and torch.equal(last[1], heading):
+            return
+        self._last, self._metrics = (pos.clone(), heading.clone()), None
         m = self.maps
         n = pos.shape[0]
         env = torch.arange(n, device=pos.device)
-        tiles = tile_index(pos).clamp(0, self.visited.shape[1] - 1)
-        self.visited[env, tiles[:, 1], tiles[:, 0]] = True
-        # swept cells: points along the move, both ends included (a move is at most max_move long)
-        pts = prev[:, None, :] + self.sweep_ts[None, :, None] * (pos - prev)[:, None, :]  # (N, K, 2)
-        for mask, cell in ((self.swept_1m, 1.0), (self.swept_0p5m, 0.5)):
-            iy, ix, _ = m.cells(pts, cell, mask.shape[1:])  # the path is on the house's floor: inside
-            mask[env[:, None], iy, ix] = True
-        # rooms: the room under the agent (-1 on a wall line: none)
-        iy, ix, _ = m.cells(pos, m.resolution)
-        room = m.room[env, iy, ix]
-        k = room.clamp(min=0)
-        self.rooms_seen[env, k] = self.rooms_seen[env, k] | (room >= 0)
+        if not same_pos:
+            self._update_path(env, prev, pos)
         # sight: rays across the field of view, stopped by the first wall cell
         ang = heading[:, None] + self.ray_angles[None, :]  # (N, R)
         d = torch.stack([torch.cos(ang), torch.sin(ang)], dim=-1)  # (N, R, 2)
@@ -162,17 +170,43 @@ class Coverage:
         p, (h, w), (hp, wp) = m.pad, m.nav.shape[1:], m.wall_padded.shape[1:]
         ix = (ray[..., 0] / m.resolution + p).long()  # >= 0: truncation is floor
         iy = (ray[..., 1] / m.resolution + p).long()
-        blocked = m.wall_padded.view(-1)[env[:, None, None] * (hp * wp) + iy * wp + ix]
+        at = env[:, None, None] * (hp * wp) + iy * wp + ix
+        blocked = m.wall_padded.view(-1).index_select(0, at.view(-1)).view(at.shape)
         visible = torch.cumprod((~blocked).to(torch.uint8), dim=-1).bool()
         # a visible sample is inside its house (the house's walls stop every ray)
         cell = (env[:, None, None] * (h * w) + (iy - p) * w + (ix - p))[visible]
-        self.seen.view(-1)[cell] = True
-        obj = m.obj.view(-1)[cell]
+        self.seen.view(-1).index_fill_(0, cell, True)
+        obj = m.obj.view(-1).index_select(0, cell)
         hit = obj >= 0
-        self.objects_seen.view(-1)[(cell // (h * w) * m.max_objects + obj)[hit]] = True
+        self.objects_seen.view(-1).index_fill_(0, (cell // (h * w) * m.max_objects + obj)[hit], True)
+
+    def _update_path(self, env: torch.Tensor, prev: torch.Tensor, pos: torch.Tensor) -> None:
+        """The end-point tile, the swept cells and the room of each env's move from ``prev`` to ``pos``."""
+        m = self.maps
+        tiles = tile_index(pos).clamp(0, self.visited.shape[1] - 1)
+        t = self.visited.shape[1]
+        self.visited.view(-1).index_fill_(0, env * (t * t) + tiles[:, 1] * t + tiles[:, 0], True)
+        # swept cells: points along the move, both ends included (a move is at most max_move long)
+        pts = prev[:, None, :] + self.sweep_ts[None, :, None] * (pos - prev)[:, None, :]  # (N, K, 2)
+        for mask, cell in ((self.swept_1m, 1.0), (self.swept_0p5m, 0.5)):
+            iy, ix, _ = m.cells(pts, cell, mask.shape[1:])  # the path is on the house's floor: inside
+            sh, sw = mask.shape[1:]
+            mask.view(-1).index_fill_(0, (env[:, None] * (sh * sw) + iy * sw + ix).view(-1), True)
+        # rooms: the room under the agent (-1 on a wall line: none)
+        iy, ix, _ = m.cells(pos, m.resolution)
+        h, w = m.room.shape[1:]
+        room = m.room.view(-1).index_select(0, env * (h * w) + iy * w + ix)
+        k = room.clamp(min=0)
+        self.rooms_seen[env, k] = self.rooms_seen[env, k] | (room >= 0)
 
     def metrics(self) -> dict[str, torch.Tensor]:
-        """The coverage metrics (N,) of the episodes so far (:data:`COVERAGE_METRICS`)."""
+        """The coverage metrics (N,) of the episodes so far (:data:`COVERAGE_METRICS`; computed
+        again only after an update changed the masks)."""
+        if self._metrics is None:
+            self._metrics = self._compute_metrics()
+        return {k: v.clone() for k, v in self._metrics.items()}
+
+    def _compute_metrics(self) -> dict[str, torch.Tensor]:
         m = self.maps
         swept_1m = self.swept_1m.flatten(1).sum(1).float()
         seen_area = (self.seen & m.nav).flatten(1).sum(1).float() * m.resolution ** 2

@@ -113,6 +113,7 @@ class StateMixin:
             target = target.clone()
             target[idx] = value
             setattr(owner, k, target)
+        self.coverage.invalidate()  # its masks may have changed
         self._update_camera()
 
     def _restore_episodes(self, env_idx: list[int], episode_index: list[int]) -> None:

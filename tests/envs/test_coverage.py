@@ -152,3 +152,30 @@ def test_rooms_entered_on_an_oracle_walk_through_doors():
             assert info["swept_cells_0p5m"][0] >= info["swept_cells_1m"][0] >= 1
     finally:
         env.close()
+
+
+def test_skipping_what_a_step_cannot_change_counts_what_a_full_update_counts():
+    """Blocked moves and looks up or down skip the update, turns skip the path: along a random walk
+    of a real env (every action but STOP), the masks and metrics equal those of a twin Coverage
+    that counts every step in full."""
+    from crl_bench.envs.coverage import STATE_KEYS
+
+    env = gym.make("CRL-ObjectNav-v0", split="val", num_envs=1, image_size=16)
+    u = env.unwrapped
+    env.reset(seed=1)
+    twin = Coverage(u.coverage.maps, u.agent_cfg.hfov)
+    twin.update(u.agent_pos, u.agent_pos, u.agent_heading)
+    rng = np.random.default_rng(0)
+    skipped = 0
+    for _ in range(120):
+        prev, head = u.agent_pos.clone(), u.agent_heading.clone()
+        env.step(int(rng.integers(1, 6)))  # no STOP: the episode goes on
+        skipped += bool(torch.equal(prev, u.agent_pos) and torch.equal(head, u.agent_heading))
+        twin.invalidate()  # forget the last pose: count this step in full
+        twin.update(prev, u.agent_pos, u.agent_heading)
+        for k in STATE_KEYS:
+            assert torch.equal(getattr(twin, k), getattr(u.coverage, k)), k
+        for k, v in twin.metrics().items():
+            assert torch.equal(v, u.coverage.metrics()[k]), k
+    assert skipped > 5  # some steps changed no pose (blocked, or looking up or down)
+    env.close()
