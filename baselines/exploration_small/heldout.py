@@ -1,7 +1,8 @@
 """The held-out exploration evaluation of the study: the reference agents and the policy of every
 finished run in RUNS (those whose method trains one), on the same start poses of the first HOUSES ``val``
 houses, 500 steps, one table (`crl_bench.harness.exploration`). Each (agent, run) is cached as
-OUT/episodes/<name>.jsonl's summary in OUT/parts/<name>.json, so a killed evaluation resumes.
+OUT/episodes/<name>.jsonl's summary in OUT/parts/<name>.json, so a killed evaluation resumes; the
+cached parts of runs no longer in RUNS (checkpoints not kept) join the table as they are.
 
     python baselines/exploration_small/heldout.py RUNS OUT [HOUSES]
 """
@@ -28,8 +29,12 @@ def main(runs: Path, out: Path, houses: int | None) -> None:
         jobs.append((None, run))
     results: dict[str, list[dict]] = {}
     (out / "parts").mkdir(parents=True, exist_ok=True)
-    for name, run in jobs:
-        stem = run.name if run is not None else name
+    stems = [run.name if run is not None else name for name, run in jobs]
+    for part in sorted((out / "parts").glob("*.json")):  # runs evaluated before whose checkpoints are gone
+        if part.stem not in stems:
+            jobs.append((part.stem, None))
+            stems.append(part.stem)
+    for (name, run), stem in zip(jobs, stems):
         part = out / "parts" / f"{stem}.json"
         if part.is_file():
             label, summ = json.loads(part.read_text())
