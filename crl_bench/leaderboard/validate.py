@@ -20,6 +20,8 @@ it is checked, on the machine that checks it: a ResNet50 at 64 px takes 9-13 ms 
 EPYC; at the budget, encoding a ``small`` submission's ~150k frames alone takes about an hour."""
 BUDGET_FRAMES = 16
 """Frames of the check's timed batch."""
+BUDGET_RUNS = 3
+"""Timed runs of that batch; the fastest is compared with the budget."""
 BATCH_CHECK_FRAMES = 4
 """Frames of that batch encoded again one at a time, to compare."""
 BATCH_RTOL = 1e-3
@@ -112,9 +114,11 @@ def check_onnx_submission(path: Path, input_sizes: tuple[int, ...] | None = None
     flat = torch.tensor([0.0, 0.5, 1.0])[:, None, None, None].expand(3, 3, size, size)  # black, grey, white
     frames = torch.cat([noise, flat])
     runtime(encoder, frames[:2])  # warm-up: the runtime's first call allocates its buffers
-    t0 = time.perf_counter()
-    feats = runtime(encoder, frames)
-    per_frame = (time.perf_counter() - t0) / len(frames)
+    per_frame = float("inf")
+    for _ in range(BUDGET_RUNS):  # the fastest run: a busy machine slows some runs, not the model
+        t0 = time.perf_counter()
+        feats = runtime(encoder, frames)
+        per_frame = min(per_frame, (time.perf_counter() - t0) / len(frames))
     if not torch.isfinite(feats).all():
         raise SubmissionError(f"invalid submission: {path} gives non-finite features on images in [0, 1] (noise, "
                               "black, grey or white frames); make the model finite on every image")
