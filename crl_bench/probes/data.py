@@ -82,15 +82,24 @@ class ProbeDataConfig:
     """Free-form notes kept in the manifest."""
 
 
-def code_version() -> str:
-    """``git describe --always --dirty`` of the source tree, else the package version."""
+CODE_PATHS = ("crl_bench", "tasks", "assets")
+"""What moves a number: the package, the fixed episode sets and the object specs (not data files
+such as the leaderboard's ``leaderboard.jsonl``, which every submission rewrites)."""
+
+
+def code_version(root: Path | None = None) -> str:
+    """``git describe --always`` of the source tree (``root``: this package's checkout), ``-dirty``
+    where :data:`CODE_PATHS` differ from the commit (other files do not count), else the package
+    version."""
     import crl_bench
 
+    root = Path(__file__).resolve().parents[2] if root is None else Path(root)
     try:
-        out = subprocess.run(["git", "describe", "--always", "--dirty"], cwd=Path(__file__).parent,
-                             capture_output=True, text=True, timeout=10)
-        if out.returncode == 0 and out.stdout.strip():
-            return f"{crl_bench.__version__}+{out.stdout.strip()}"
+        out = subprocess.run(["git", "describe", "--always"], cwd=root, capture_output=True, text=True, timeout=10)
+        status = subprocess.run(["git", "status", "--porcelain", "--", *CODE_PATHS], cwd=root,
+                                capture_output=True, text=True, timeout=10)
+        if out.returncode == 0 and out.stdout.strip() and status.returncode == 0:
+            return f"{crl_bench.__version__}+{out.stdout.strip()}{'-dirty' if status.stdout.strip() else ''}"
     except (OSError, subprocess.SubprocessError):
         pass
     return crl_bench.__version__

@@ -108,3 +108,26 @@ def test_named_errors(tmp_path):
     (bad / "room.npz").write_bytes(b"not a zip")
     with pytest.raises(ProbeDataError, match="cannot read"):
         load_probe_data(bad)
+
+
+def test_the_code_version_is_dirty_for_code_changes_only(tmp_path):
+    import subprocess
+
+    from crl_bench.probes.data import code_version
+
+    def git(*args):
+        subprocess.run(["git", *args], cwd=tmp_path, check=True, capture_output=True)
+
+    (tmp_path / "crl_bench").mkdir()
+    (tmp_path / "crl_bench" / "x.py").write_text("a = 1\n")
+    (tmp_path / "leaderboard").mkdir()
+    (tmp_path / "leaderboard" / "leaderboard.jsonl").write_text("")
+    git("init", "-q")
+    git("add", ".")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q", "-m", "c")
+    clean = code_version(tmp_path)
+    assert "+" in clean and not clean.endswith("-dirty")
+    (tmp_path / "leaderboard" / "leaderboard.jsonl").write_text('{"row": 1}\n')  # a submission's row
+    assert code_version(tmp_path) == clean
+    (tmp_path / "crl_bench" / "x.py").write_text("a = 2\n")
+    assert code_version(tmp_path) == clean + "-dirty"
