@@ -170,11 +170,11 @@ class Coverage:
         p, (h, w), (hp, wp) = m.pad, m.nav.shape[1:], m.wall_padded.shape[1:]
         ix = (ray[..., 0] / m.resolution + p).long()  # >= 0: truncation is floor
         iy = (ray[..., 1] / m.resolution + p).long()
-        at = env[:, None, None] * (hp * wp) + iy * wp + ix
+        at = _flat(env[:, None, None], iy, ix, hp, wp)
         blocked = m.wall_padded.view(-1).index_select(0, at.view(-1)).view(at.shape)
         visible = torch.cumprod((~blocked).to(torch.uint8), dim=-1).bool()
         # a visible sample is inside its house (the house's walls stop every ray)
-        cell = (env[:, None, None] * (h * w) + (iy - p) * w + (ix - p))[visible]
+        cell = _flat(env[:, None, None], iy - p, ix - p, h, w)[visible]
         self.seen.view(-1).index_fill_(0, cell, True)
         obj = m.obj.view(-1).index_select(0, cell)
         hit = obj >= 0
@@ -183,19 +183,17 @@ class Coverage:
     def _update_path(self, env: torch.Tensor, prev: torch.Tensor, pos: torch.Tensor) -> None:
         """The end-point tile, the swept cells and the room of each env's move from ``prev`` to ``pos``."""
         m = self.maps
-        tiles = tile_index(pos).clamp(0, self.visited.shape[1] - 1)
         t = self.visited.shape[1]
-        self.visited.view(-1).index_fill_(0, env * (t * t) + tiles[:, 1] * t + tiles[:, 0], True)
+        tiles = tile_index(pos).clamp(0, t - 1)
+        self.visited.view(-1).index_fill_(0, _flat(env, tiles[:, 1], tiles[:, 0], t, t), True)
         # swept cells: points along the move, both ends included (a move is at most max_move long)
         pts = prev[:, None, :] + self.sweep_ts[None, :, None] * (pos - prev)[:, None, :]  # (N, K, 2)
         for mask, cell in ((self.swept_1m, 1.0), (self.swept_0p5m, 0.5)):
             iy, ix, _ = m.cells(pts, cell, mask.shape[1:])  # the path is on the house's floor: inside
-            sh, sw = mask.shape[1:]
-            mask.view(-1).index_fill_(0, (env[:, None] * (sh * sw) + iy * sw + ix).view(-1), True)
+            mask.view(-1).index_fill_(0, _flat(env[:, None], iy, ix, *mask.shape[1:]).view(-1), True)
         # rooms: the room under the agent (-1 on a wall line: none)
         iy, ix, _ = m.cells(pos, m.resolution)
-        h, w = m.room.shape[1:]
-        room = m.room.view(-1).index_select(0, env * (h * w) + iy * w + ix)
+        room = m.room.view(-1).index_select(0, _flat(env, iy, ix, *m.room.shape[1:]))
         k = room.clamp(min=0)
         self.rooms_seen[env, k] = self.rooms_seen[env, k] | (room >= 0)
 
@@ -223,6 +221,11 @@ class Coverage:
                 "rooms_entered": rooms,
                 "rooms_share": rooms / m.num_rooms.clamp(min=1.0),
                 "categories_seen": seen_cat[:, :-1].sum(1).float()}
+
+
+def _flat(env: torch.Tensor, iy: torch.Tensor, ix: torch.Tensor, h: int, w: int) -> torch.Tensor:
+    """Indices into a flattened (N, h, w) grid of the cells (iy, ix) of envs ``env`` (broadcast)."""
+    return env * (h * w) + iy * w + ix
 
 
 def _coarse(mask: torch.Tensor, factor: int) -> torch.Tensor:
