@@ -165,12 +165,17 @@ def _evaluate(submission, suite: Suite, work: Path, cell_root: Path, progress: b
         cells = [run_cell(cfg.replace(seed=s), submission.path, next(todo), progress=progress) for s in suite.seeds]
         _add_over_seeds(metrics, [{f"{task}_{m}": c[m] for m in metric_keys(task)} for c in cells])
     il_cells = [(task, s, next(todo)) for task in suite.il_tasks for s in suite.il_seeds]
-    with _imitation_runner(min(jobs, len(il_cells))) as run:
-        side_by_side = jobs > 1 and len(il_cells) > 1  # progress bars of several processes would interleave
+    workers = min(jobs, len(il_cells))
+    side_by_side = workers > 1  # then one line per finished cell: progress bars of several processes would interleave
+    with _imitation_runner(workers) as run:
         pending = [run(submission, suite, task, s, work, d, progress and not side_by_side) for task, s, d in il_cells]
         if suite.probes:  # beside the imitation cells when they run in other processes
             probe, intervals = _probe(submission, suite, work, next(todo))
-        il = [_result(p, d, progress) for p, (_, _, d) in zip(pending, il_cells)]
+        il = []
+        for future, (_, _, d) in zip(pending, il_cells):
+            il.append(future.result())
+            if progress and side_by_side:
+                print(f"imitation cell {d} finished", flush=True)
     for task in suite.il_tasks:
         _add_over_seeds(metrics, [c for (t, _, _), c in zip(il_cells, il) if t == task])
     if suite.probes:
@@ -179,26 +184,27 @@ def _evaluate(submission, suite: Suite, work: Path, cell_root: Path, progress: b
     return metrics
 
 
-def _result(cell, cell_dir: Path, progress: bool) -> dict[str, float]:
-    """A cell's metrics: ``cell`` itself, or the result of its future (said when it is done)."""
-    if not hasattr(cell, "result"):
-        return cell
-    out = cell.result()
-    if progress:
-        print(f"imitation cell {cell_dir} finished", flush=True)
-    return out
+THREAD_ENV = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+"""The environment of the processes that run imitation cells side by side."""
 
 
 @contextlib.contextmanager
 def _imitation_runner(jobs: int):
-    """A function that runs one imitation cell (:func:`_imitation`'s arguments): at once in this
-    process (``jobs`` <= 1, it returns the cell), or in a pool of ``jobs`` spawned processes (it
-    returns a future). Spawned, not forked: a forked child would inherit this process's renderer.
+    """A function that starts one imitation cell (:func:`_imitation`'s arguments) and returns its
+    future: run at once in this process (``jobs`` <= 1), or in a pool of ``jobs`` spawned
+    processes. Spawned, not forked: a forked child would inherit this process's renderer.
     The children start with one OpenMP and MKL thread (their environment): ``torch.set_num_threads``
     alone left MKL's OpenMP driver a second, spinning thread in each, and two cells side by side ran
     ~7x slower each than one alone."""
+    from concurrent.futures import Future
+
     if jobs <= 1:
-        yield _imitation
+        def run_here(*args) -> Future:
+            done: Future = Future()
+            done.set_result(_imitation(*args))
+            return done
+
+        yield run_here
         return
     import multiprocessing
     import os
@@ -215,10 +221,6 @@ def _imitation_runner(jobs: int):
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
-
-
-THREAD_ENV = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-"""The environment of the processes that run imitation cells side by side."""
 
 
 def _add_over_seeds(metrics: dict, cells: list[dict[str, float]]) -> None:
