@@ -14,6 +14,7 @@ import torch
 from crl_bench.checkpoint import ENCODER_FILE, MANIFEST_FILE, CheckpointError, load_encoder
 
 MAX_BYTES = 512 * 2**20
+"""Largest ``encoder.safetensors`` accepted (a ResNet50 is ~100 MB)."""
 FRAME_BUDGET_S = 0.025
 """Most seconds an ONNX encoder may take per frame at the suite's size on one CPU thread, timed when
 it is checked, on the machine that checks it: a ResNet50 at 64 px takes 9-13 ms on a 2-core AMD
@@ -29,7 +30,6 @@ BATCH_RTOL = 1e-3
 a batch of :data:`BUDGET_FRAMES`: float rounding of batched kernels moves it by 0 to ~1e-6 (0 for
 every registered encoder exported and run by onnxruntime on a 2-core AMD EPYC), batch statistics
 (a BatchNorm exported in training mode) move it by ~1."""
-"""Largest ``encoder.safetensors`` accepted (a ResNet50 is ~100 MB)."""
 MAX_MANIFEST_BYTES = 2**20
 """Largest ``manifest.json`` accepted."""
 PICKLE_MAGIC = (b"\x80\x02", b"\x80\x03", b"\x80\x04", b"\x80\x05", b"PK\x03\x04")

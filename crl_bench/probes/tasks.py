@@ -37,6 +37,7 @@ from crl_bench.probes.linear import LinearProbeConfig, extract_features, fit_lin
 
 __all__ = ["PRIMARY", "ProbeError", "PROBES", "ProbeTask", "TaskResult", "chance_levels", "probe_all", "register_probe"]
 
+
 class ProbeError(ValueError):
     """Bad input to the probes (no encoders, an encoder the data does not fit, non-finite features)."""
 
