@@ -5,11 +5,12 @@ One process, ``CRL-Explore-v0`` on one house (``val`` 3 by default, as ``env_spe
 MOVE_FORWARD / TURN_LEFT / TURN_RIGHT steps, the RGB observation converted to numpy each step (as
 ``env_speed.py``'s env loop). Reports:
 
-- steps/s and the mean step time; of it, the env's render time (``render_seconds``: ManiSkill's
-  sensor capture, i.e. SAPIEN's ``update_render`` + ``take_picture`` + ``get_picture`` and the
-  conversion to a torch tensor), the coverage metrics' (``Coverage.update`` + ``metrics``, timed
-  by a wrapper) and the rest (embodiment, other metrics, ManiSkill's and Gymnasium's wrappers, our
-  Python);
+- steps/s and the mean step time; of it, the env's render time (``render_seconds``: SAPIEN's
+  ``update_render`` + ``take_picture`` when the camera moves, then ``get_picture``'s wait and
+  readback and the conversion to a torch tensor in the observation; the rasterising between them
+  runs in lavapipe's threads, beside the rest of the step), the coverage metrics'
+  (``Coverage.update`` + ``metrics``, timed by a wrapper) and the rest (embodiment, other metrics,
+  ManiSkill's and Gymnasium's wrappers, our Python);
 - CPU seconds per thread name over the timed steps (``/proc/self/task/*/stat``): the Python thread
   and lavapipe's rasteriser threads (``llvmpipe-N``), so what lavapipe's own threads do is seen.
 
@@ -56,8 +57,8 @@ def parts() -> tuple[tuple[str, tuple[str, ...]], ...]:
     """(part, substrings of a frame, any of which puts the sample in the part), innermost first."""
     site = _sapien_call_sites()
     return (
-        ("SAPIEN take_picture (render submit + wait for lavapipe)", site[".take_picture("]),
-        ("SAPIEN get_picture (readback to host)", site[".get_picture("]),
+        ("SAPIEN take_picture (wait for the previous frame, submit)", site[".take_picture("]),
+        ("SAPIEN get_picture (wait for this frame, readback to host)", site[".get_picture("]),
         ("SAPIEN update_render (scene update)", ("update_render (",)),
         ("ManiSkill sensor obs (to torch)", ("mani_skill/sensors", "render_camera.py", "_get_obs_sensor_data (")),
         ("crl-bench render cache / camera pose", ("crl_bench/envs/camera.py",)),

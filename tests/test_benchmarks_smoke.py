@@ -134,5 +134,5 @@ def test_step_breakdown_adds_up_and_groups_a_known_profile(tmp_path):
                    "main (x.py:1);make (gymnasium/envs/registration.py:1) 5\n")
     shares = module.group_profile(raw)
     assert shares["samples"] == 4  # the start-up stack is not the stepping loop's
-    assert shares["SAPIEN get_picture (readback to host)"] == 0.75
+    assert shares["SAPIEN get_picture (wait for this frame, readback to host)"] == 0.75
     assert shares["crl-bench coverage metrics (tiles, swept cells, seen floor)"] == 0.25
