@@ -13,7 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["ALPHA", "cluster_counts", "cluster_members", "draw", "interval", "mean_se", "resample_items"]
+__all__ = ["ALPHA", "cluster_counts", "cluster_means", "cluster_members", "draw", "interval", "mean_se",
+           "resample_items", "seed_means"]
 
 ALPHA = 0.05
 """1 - the intervals' coverage (95%)."""
@@ -52,6 +53,25 @@ def resample_items(members: list[np.ndarray], rng: np.random.Generator) -> np.nd
 def cluster_counts(n_clusters: int, n_boot: int, rng: np.random.Generator) -> np.ndarray:
     """(n_boot, n_clusters) int: how often each cluster is drawn in each replicate."""
     return np.stack([np.bincount(draw(n_clusters, rng), minlength=n_clusters) for _ in range(n_boot)])
+
+
+def cluster_means(clusters: np.ndarray, values, counts: np.ndarray) -> np.ndarray:
+    """(n_boot,) the mean of ``values`` (one per item; ``clusters``: each item's cluster index) over
+    the items of each replicate's drawn clusters (``counts``: :func:`cluster_counts`, a cluster drawn
+    twice counting its items twice); NaN where a replicate draws no cluster that holds an item."""
+    k = counts.shape[1]
+    total = np.bincount(clusters, weights=np.asarray(values, dtype=np.float64), minlength=k)
+    n = np.bincount(clusters, minlength=k).astype(np.float64)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return (counts @ total) / (counts @ n)
+
+
+def seed_means(reps: list[np.ndarray], rng: np.random.Generator) -> np.ndarray:
+    """(n_boot,) the mean over a resample of the seeds in every replicate (``reps``: one (n_boot,)
+    array of replicates per seed, e.g. :func:`cluster_means`)."""
+    v = np.stack(reps)  # (seeds, n_boot)
+    picks = np.stack([draw(len(reps), rng) for _ in range(v.shape[1])])  # (n_boot, seeds)
+    return v[picks, np.arange(v.shape[1])[:, None]].mean(axis=1)
 
 
 def interval(replicates: np.ndarray) -> tuple[float, float]:

@@ -23,7 +23,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from crl_bench.bootstrap import cluster_counts, draw, interval, mean_se  # noqa: E402
+from crl_bench.bootstrap import cluster_counts, cluster_means, interval, mean_se, seed_means  # noqa: E402
 from crl_bench.figures import save_figure  # noqa: E402
 from crl_bench.files import load_json, load_jsonl  # noqa: E402
 from crl_bench.harness.evaluate import metric_keys, redo_fix  # noqa: E402
@@ -126,17 +126,7 @@ def _cell_replicates(cell: dict, records: list[dict] | None, metric: str, houses
     if not records or any(r.get(metric) is None for r in records):
         return np.full(len(counts), float(cell[metric]))
     h = np.array([houses[house_of(r["episode_id"])] for r in records])
-    total = np.bincount(h, weights=[float(r[metric]) for r in records], minlength=len(houses))
-    n = np.bincount(h, minlength=len(houses)).astype(np.float64)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return (counts @ total) / (counts @ n)  # NaN where no drawn house holds an episode of the cell
-
-
-def _seed_means(reps: list[np.ndarray], rng: np.random.Generator) -> np.ndarray:
-    """(n_boot,) the mean over a resample of the seeds (cells) in every replicate."""
-    v = np.stack(reps)  # (seeds, n_boot)
-    picks = np.stack([draw(len(reps), rng) for _ in range(v.shape[1])])  # (n_boot, seeds)
-    return v[picks, np.arange(v.shape[1])[:, None]].mean(axis=1)
+    return cluster_means(h, [float(r[metric]) for r in records], counts)
 
 
 def bootstrap_gaps(cells: list[dict], n_boot: int = 1000, seed: int = 0) -> dict[tuple[str, str], dict]:
@@ -161,7 +151,7 @@ def bootstrap_gaps(cells: list[dict], n_boot: int = 1000, seed: int = 0) -> dict
             for m in methods:
                 if m == ref or not reps.get(m):
                     continue
-                boot = _seed_means(reps[m], rng) - _seed_means(reps[ref], rng)
+                boot = seed_means(reps[m], rng) - seed_means(reps[ref], rng)
                 lo, hi = interval(boot)
                 gap = aggs[(m, task)][metric]["mean"] - aggs[(ref, task)][metric]["mean"]
                 out.setdefault((m, task), {})[metric] = {"gap": float(gap), "lo": lo, "hi": hi, "reference": ref,

@@ -82,8 +82,9 @@ def tied_ranks(rows: list[dict], primary: str) -> list[int | None]:
     return [None if x is None else 1 + sum(1 for y in b if y is not None and y[0] > x[1]) for x in b]
 
 
-UNCERTAINTY_NOTE = ("a ± value is the standard error over the seeds; [lo, hi] is a 95% cluster-bootstrap "
-                    "interval (test houses resampled); rows of older suite versions have point estimates only; "
+UNCERTAINTY_NOTE = ("[lo, hi] is a 95% cluster-bootstrap interval (test houses resampled; imitation metrics: "
+                    "their seeds too); a ± value, where a row has no interval, is the standard error over the "
+                    "seeds; rows of older suite versions have point estimates only; "
                     "rank: 1 + the rows whose 95% interval of the ranked metric lies wholly above this row's "
                     "(overlapping intervals share a rank)")
 """What the page and the Markdown say about a cell's uncertainty."""
@@ -104,8 +105,12 @@ SEED_NAME = re.compile(r"^(?P<method>.+) \((?P<profile>[^,()]+), seed (?P<seed>\
 
 def over_seeds(rows: list[dict]) -> list[dict]:
     """One row per method of the baseline rows that :data:`SEED_NAME` names at two or more
-    pretraining seeds: each metric's mean over those seeds' encoders and its standard error across
-    them (``_se``), named ``METHOD (PROFILE, seeds 0,1,2)``, with no id of its own."""
+    pretraining seeds: each metric's mean over those seeds' encoders, its standard error across them
+    (``_se``) and its 95% t interval (``_interval95``: mean +- t(0.975, n - 1) SE; the encoders
+    share the test houses, so it is the spread of pretraining, not of the houses), named
+    ``METHOD (PROFILE, seeds 0,1,2)``, with no id of its own."""
+    from scipy.stats import t as student_t
+
     groups: dict[tuple[str, str], list[tuple[int, dict]]] = {}
     for r in rows:
         m = SEED_NAME.match(r["name"]) if r.get("baseline") else None
@@ -120,6 +125,9 @@ def over_seeds(rows: list[dict]) -> list[dict]:
         stats = {k: mean_se([float(r["metrics"][k]) for _, r in members]) for k in sorted(keys)}
         metrics: dict = {k: st["mean"] for k, st in stats.items()}
         metrics["_se"] = {k: st["se"] for k, st in stats.items()}
+        half = float(student_t.ppf(0.975, len(members) - 1))
+        metrics["_interval95"] = {k: [st["mean"] - half * st["se"], st["mean"] + half * st["se"]]
+                                  for k, st in stats.items()}
         seeds = ",".join(str(sd) for sd, _ in members)
         out.append({"id": "-", "name": f"{method} ({profile}, seeds {seeds})", "baseline": True, "metrics": metrics,
                     "code_version": ", ".join(sorted({str(r.get("code_version")) for _, r in members})),
@@ -127,8 +135,9 @@ def over_seeds(rows: list[dict]) -> list[dict]:
     return out
 
 
-SEEDS_NOTE = ("each baseline method at several pretraining seeds, one row: the mean over its seeds' encoders, "
-              "± the standard error across them (their own intervals aside)")
+SEEDS_NOTE = ("each baseline method at several pretraining seeds, one row: the mean over its seeds' encoders "
+              "and the 95% t interval across them (mean ± t(0.975, seeds - 1) SE; the encoders share the test "
+              "houses, so it shows the spread of pretraining, their own intervals aside)")
 
 
 def cell_text(metrics: dict, key: str) -> str:

@@ -161,6 +161,42 @@ def rows(path: str | Path, suite_version: str | None = None) -> list[dict]:
     return [{**dict(zip(COLUMNS, r)), "metrics": json.loads(r[COLUMNS.index("metrics")])} for r in out]
 
 
+def add_uncertainty(path: str | Path, row_id: int, key: str, entries: dict) -> None:
+    """Merge ``entries`` (``{metric: value}``) into the uncertainty entry ``key`` (``_se``,
+    ``_interval95``: a key starting with ``_``) of row ``row_id``'s metrics, in one transaction, and
+    rewrite the text mirror. A row's numbers never change: ``key`` must be an uncertainty entry, each
+    metric must be one the row has, and a value it already holds stays (StoreError otherwise). For
+    intervals computed later from a row's finished cells (``baselines/leaderboard/add_il_intervals.py``)."""
+    from crl_bench.files import exclusive
+
+    if not key.startswith("_"):
+        raise StoreError(f"{key!r} is a metric, not an uncertainty entry (those start with '_'): a row's numbers "
+                         "never change; submit the encoder again for new ones")
+    with exclusive(Path(str(path) + ".lock"), f"a write to {path}"):
+        with closing(connect(path)) as con:
+            con.execute("BEGIN IMMEDIATE")
+            try:
+                found = con.execute("SELECT metrics FROM submissions WHERE id=?", (int(row_id),)).fetchone()
+                if found is None:
+                    raise StoreError(f"no submission with id {row_id} in {path} (crl-bench leaderboard show "
+                                     "lists them)")
+                metrics = json.loads(found[0])
+                have = metrics.setdefault(key, {})
+                for metric, value in entries.items():
+                    if metric not in metrics:
+                        raise StoreError(f"row {row_id} has no metric {metric!r} to give a {key} entry")
+                    if metric in have and have[metric] != value:
+                        raise StoreError(f"row {row_id} already holds {key}[{metric!r}] = {have[metric]}; it stays")
+                    have[metric] = value
+                con.execute("UPDATE submissions SET metrics=? WHERE id=?", (json.dumps(metrics, sort_keys=True),
+                                                                            int(row_id)))
+                con.execute("COMMIT")
+            except BaseException:
+                con.execute("ROLLBACK")
+                raise
+        dump(path)
+
+
 def remove(path: str | Path, row_id: int) -> None:
     """Delete row ``row_id`` (and rewrite the text mirror); StoreError when there is none."""
     from crl_bench.files import exclusive

@@ -93,7 +93,8 @@ IL_LEARNER = "bc"
 SE_KEY = "_se"
 """In a row's metrics: ``{metric: standard error over the seeds}`` of the downstream cells."""
 INTERVAL_KEY = "_interval95"
-"""In a row's metrics: ``{metric: [lo, hi]}``, the probes' 95% cluster-bootstrap intervals (test houses)."""
+"""In a row's metrics: ``{metric: [lo, hi]}``, 95% cluster-bootstrap intervals (test houses; the
+imitation metrics' also resample the seeds): the probes' and :func:`il_intervals`."""
 
 CELL_FILE = "cell.json"
 """What a finished cell (downstream or probe) holds; its presence is what ``evaluate`` skips on."""
@@ -178,10 +179,50 @@ def _evaluate(submission, suite: Suite, work: Path, cell_root: Path, progress: b
                 print(f"imitation cell {d} finished", flush=True)
     for task in suite.il_tasks:
         _add_over_seeds(metrics, [c for (t, _, _), c in zip(il_cells, il) if t == task])
+        found = il_intervals(task, [d for t, _, d in il_cells if t == task])
+        if found:
+            metrics.setdefault(INTERVAL_KEY, {}).update(found)
     if suite.probes:
         metrics.update(probe)
-        metrics[INTERVAL_KEY] = intervals
+        metrics.setdefault(INTERVAL_KEY, {}).update(intervals)
     return metrics
+
+
+IL_BOOTSTRAP = 1000
+"""Bootstrap replicates of an imitation metric's 95% interval (:func:`il_intervals`)."""
+
+
+def il_intervals(task: str, dirs: list[Path], n_boot: int = IL_BOOTSTRAP) -> dict[str, list[float]]:
+    """``{<task>_bc_<split>_<metric>: [lo, hi]}``: the 95% interval of each imitation metric's mean
+    over the seeds (the cells in ``dirs``, one per seed), as Table 1's gaps and the probes resample:
+    each replicate draws the test houses (the same draw for every seed: they walk the same fixed
+    episodes) and, independently, the seeds (:mod:`crl_bench.bootstrap`). Read from the cells'
+    ``episodes_<split>.jsonl``; a split any cell lacks has no interval (the row then shows its ± SE)."""
+    import numpy as np
+
+    from crl_bench.bootstrap import cluster_counts, cluster_means, interval, seed_means
+    from crl_bench.files import load_jsonl
+    from crl_bench.harness.evaluate import redo_fix
+    from crl_bench.harness.tables import house_of
+
+    cells = [load_json(Path(d) / CELL_FILE, f"delete {d} to evaluate it again") for d in dirs]
+    out: dict[str, list[float]] = {}
+    for split in sorted(set.intersection(*(set(c["splits"]) for c in cells)) if cells else ()):
+        files = [Path(d) / f"episodes_{split}.jsonl" for d in dirs]
+        if not all(f.is_file() for f in files):
+            continue
+        seeds = [load_jsonl(f, redo_fix(f.parent), required=("episode_id",)) for f in files]
+        labels = sorted({house_of(r["episode_id"]) for recs in seeds for r in recs})
+        houses = [np.array([labels.index(house_of(r["episode_id"])) for r in recs], dtype=np.int64) for recs in seeds]
+        rng = np.random.default_rng(0)
+        counts = cluster_counts(len(labels), n_boot, rng)
+        for metric in cells[0]["splits"][split]:
+            if not all(recs and all(isinstance(r.get(metric), (int, float)) for r in recs) for recs in seeds):
+                continue  # a cell-level number (the episode count), not a mean of episodes
+            reps = [cluster_means(h, [float(r[metric]) for r in recs], counts)
+                    for h, recs in zip(houses, seeds)]
+            out[f"{task}_{IL_LEARNER}_{split}_{metric}"] = list(interval(seed_means(reps, rng)))
+    return out
 
 
 THREAD_ENV = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}

@@ -90,10 +90,13 @@ def check_onnx_submission(path: Path, input_sizes: tuple[int, ...] | None = None
                           frame_budget_s: float = FRAME_BUDGET_S) -> Submission:
     """Validate an ONNX encoder file (:func:`crl_bench.models.onnx_encoder.check_onnx`: one file, no
     external data, default-domain operators of the allow-list, an accepted opset, ``(B, 3, S, S)``
-    in, ``(B, D)`` out), then run it on a batch of :data:`BUDGET_FRAMES` frames (noise, black, grey,
-    white): finite features of the declared size, at most ``frame_budget_s`` a frame, and the
-    features of a frame alone those it has in the batch (within :data:`BATCH_RTOL`)."""
-    from crl_bench.models.onnx_encoder import OnnxEncoder, OnnxEncoderError
+    in, ``(B, D)`` out), then run it: within onnxruntime's memory cap at the largest batch it will
+    ever see (:data:`~crl_bench.models.onnx_encoder.MAX_BATCH` frames,
+    :data:`~crl_bench.models.onnx_encoder.MEMORY_CAP_BYTES`); on a batch of :data:`BUDGET_FRAMES`
+    frames (noise, black, grey, white), finite features of the declared size, at most
+    ``frame_budget_s`` a frame, and the features of a frame alone those it has in the batch (within
+    :data:`BATCH_RTOL`)."""
+    from crl_bench.models.onnx_encoder import MAX_BATCH, OnnxEncoder, OnnxEncoderError
 
     def runtime(fn, *args):
         try:
@@ -113,7 +116,9 @@ def check_onnx_submission(path: Path, input_sizes: tuple[int, ...] | None = None
     noise = torch.rand(BUDGET_FRAMES - 3, 3, size, size, generator=torch.Generator().manual_seed(0))
     flat = torch.tensor([0.0, 0.5, 1.0])[:, None, None, None].expand(3, 3, size, size)  # black, grey, white
     frames = torch.cat([noise, flat])
-    runtime(encoder, frames[:2])  # warm-up: the runtime's first call allocates its buffers
+    # the memory the largest batch needs (over the cap: a named refusal); also the warm-up, as the
+    # runtime's first call allocates its buffers
+    runtime(encoder, frames.repeat((MAX_BATCH + len(frames) - 1) // len(frames), 1, 1, 1)[:MAX_BATCH])
     per_frame = float("inf")
     for _ in range(BUDGET_RUNS):  # the fastest run: a busy machine slows some runs, not the model
         t0 = time.perf_counter()

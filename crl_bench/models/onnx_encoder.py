@@ -15,7 +15,11 @@ naming it and the fix):
 
 :class:`OnnxEncoder` then computes features with onnxruntime (one thread, the CPU provider), as a
 ``torch.nn.Module`` with the attributes the harness reads (``feature_dim``, ``in_size``,
-``architecture``), so probes and frozen-encoder agents use it as any registered encoder.
+``architecture``), so probes and frozen-encoder agents use it as any registered encoder. Its memory
+is capped: onnxruntime holds weights and activations of a process's ONNX encoders in one arena of at
+most :data:`MEMORY_CAP_BYTES` (an allocation past it fails, and the encoder says so), and no call
+sees more than :data:`MAX_BATCH` frames, so what a model needs at that batch, checked when it is
+submitted (:func:`crl_bench.leaderboard.validate.check_onnx_submission`), is what it ever needs.
 """
 
 from __future__ import annotations
@@ -52,6 +56,17 @@ Left out: random generators (features must be the same on every call), control f
 Scan), sequence, map, optional and string operators, and anything else no image encoder needs;
 each left-out operator is attack surface of the runtime that no encoder pays for."""
 INSTALL = "pip install 'crl-bench[onnx]'"
+MEMORY_CAP_BYTES = 2 * 2**30
+"""Most memory onnxruntime may hold for the ONNX encoders of one process, weights and activations
+together: the ``max_mem`` of the CPU arena every session uses (registered once per process,
+:func:`_capped_arena`). A ResNet50 at 64 px grows a process by ~350 MiB (its session and a batch of
+:data:`MAX_BATCH` frames, peak resident memory on a 2-core AMD EPYC)."""
+MAX_BATCH = 64
+"""Most frames one onnxruntime call encodes: :class:`OnnxEncoder` splits larger batches (the same
+features: the check refuses models whose features change with the batch)."""
+ARENA_FULL = "Available memory of"
+"""How onnxruntime's arena begins the message of an allocation past its ``max_mem``."""
+_ARENA: list[bool] = []
 
 
 class OnnxEncoderError(NamedError, ValueError):
@@ -170,6 +185,18 @@ def check_onnx(path: str | Path, input_size: int | None = None, blob: bytes | No
                     inp.name, out.name)
 
 
+def _capped_arena(ort) -> None:
+    """Register, once per process, the CPU arena of at most :data:`MEMORY_CAP_BYTES` that every
+    :class:`OnnxEncoder` session allocates from (onnxruntime's environment allocators)."""
+    if _ARENA:
+        return
+    where = ort.OrtMemoryInfo("Cpu", ort.OrtAllocatorType.ORT_ARENA_ALLOCATOR, 0, ort.OrtMemType.DEFAULT)
+    # arena_extend_strategy 1: grow by what is asked (not to the next power of two), so the cap is the cap
+    ort.create_and_register_allocator(where, ort.OrtArenaCfg({"max_mem": MEMORY_CAP_BYTES,
+                                                              "arena_extend_strategy": 1}))
+    _ARENA.append(True)
+
+
 def export_onnx(encoder: nn.Module, path: str | Path, input_size: int, opset: int = 17) -> Path:
     """Write a torch encoder (float ``(B, 3, S, S)`` in ``[0, 1]`` -> ``(B, D)``) as an ONNX encoder
     file that :func:`check_onnx` accepts: one file, a dynamic batch, ``opset``. The way to enter the
@@ -210,11 +237,13 @@ class OnnxEncoder(nn.Module):
             import onnxruntime as ort
         except ImportError:
             raise OnnxEncoderError(f"ONNX encoders need onnxruntime: {INSTALL}") from None
+        _capped_arena(ort)
         opts = ort.SessionOptions()
         opts.intra_op_num_threads = opts.inter_op_num_threads = int(threads)
+        opts.add_session_config_entry("session.use_env_allocators", "1")  # the capped arena
         # the model's bytes, not its path: nothing is read beside the file
-        self.session = ort.InferenceSession(blob, sess_options=opts,
-                                            providers=["CPUExecutionProvider"])
+        self.session = self._capped("its weights", ort.InferenceSession, blob, sess_options=opts,
+                                    providers=["CPUExecutionProvider"])
         self.in_size, self.feature_dim = self.info.input_size, self.info.feature_dim
 
     def manifest(self) -> dict:
@@ -229,11 +258,29 @@ class OnnxEncoder(nn.Module):
             raise ValueError(f"{self.info.path.name} expects (B, 3, {self.in_size}, {self.in_size}); got "
                              f"{tuple(x.shape)}")
         arr = np.ascontiguousarray(x.detach().to("cpu", torch.float32).numpy())
-        (out,) = self.session.run([self.info.output_name], {self.info.input_name: arr})
-        if out.shape != (x.shape[0], self.feature_dim):
-            raise OnnxEncoderError(f"{self.info.path}: output shape {out.shape} for a batch of {x.shape[0]}; "
-                                   f"expected ({x.shape[0]}, {self.feature_dim})")
-        return torch.from_numpy(np.asarray(out, dtype=np.float32)).to(x.device)
+        outs = [np.zeros((0, self.feature_dim), np.float32)]
+        for s in range(0, len(arr), MAX_BATCH):
+            chunk = arr[s:s + MAX_BATCH]
+            (out,) = self._capped(f"a batch of {len(chunk)} frames", self.session.run, [self.info.output_name],
+                                  {self.info.input_name: chunk})
+            if out.shape != (len(chunk), self.feature_dim):
+                raise OnnxEncoderError(f"{self.info.path}: output shape {out.shape} for a batch of {len(chunk)}; "
+                                       f"expected ({len(chunk)}, {self.feature_dim})")
+            outs.append(np.asarray(out, dtype=np.float32))
+        return torch.from_numpy(np.concatenate(outs)).to(x.device)
+
+    def _capped(self, what: str, call, *args, **kwargs):
+        """``call(*args, **kwargs)``, with onnxruntime's arena-full failure as an
+        :class:`OnnxEncoderError` naming the cap and ``what`` needed it."""
+        try:
+            return call(*args, **kwargs)
+        except Exception as e:  # noqa: BLE001  (onnxruntime raises its own exception types)
+            if ARENA_FULL not in str(e):
+                raise
+            raise OnnxEncoderError(f"{self.info.path} needs more than the {MEMORY_CAP_BYTES / 2**30:g} GiB onnxruntime "
+                                   f"may hold (crl_bench.models.onnx_encoder.MEMORY_CAP_BYTES) for {what} at "
+                                   f"{self.info.input_size} px; "
+                                   "submit a smaller model") from None
 
     def __getstate__(self):  # an inference session is not picklable; nothing should need to pickle one
         raise TypeError("OnnxEncoder is not picklable; load it in each process from its file")

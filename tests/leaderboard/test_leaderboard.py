@@ -203,6 +203,59 @@ def test_cells_show_their_uncertainty():
     assert [cell_text(m, k) for k in ("a", "b", "c", "d")] == ["0.250", "0.500 ± 0.062", "0.125 [0.062, 0.250]", "-"]
 
 
+def _il_cells(root, per_seed: list[dict[str, list[float]]]) -> list:
+    """Imitation cell directories of one metric, ``spl``: per seed, ``{house: [episode values]}``."""
+    import json
+
+    dirs = []
+    for k, houses in enumerate(per_seed):
+        d = root / f"seed{k}"
+        d.mkdir(parents=True)
+        eps = [{"episode_id": f"instructionnav-val_unseen-{h}-{i:02d}", "spl": v, "steps": 3}
+               for h, vs in houses.items() for i, v in enumerate(vs)]
+        (d / "episodes_val_unseen.jsonl").write_text("".join(json.dumps(e) + "\n" for e in eps))
+        mean = sum(e["spl"] for e in eps) / len(eps)
+        (d / "cell.json").write_text(json.dumps({"splits": {"val_unseen": {"episodes": len(eps), "spl": mean}}}))
+        dirs.append(d)
+    return dirs
+
+
+def test_imitation_intervals_resample_houses_and_seeds(tmp_path):
+    from crl_bench.leaderboard.suite import il_intervals
+
+    key = "instructionnav_bc_val_unseen_spl"
+    same = _il_cells(tmp_path / "same", [{"0000": [0.5, 0.5], "0001": [0.5]}] * 3)
+    assert il_intervals("instructionnav", same) == {key: [0.5, 0.5]}  # nothing varies: no width
+    seeds = _il_cells(tmp_path / "seeds", [{"0000": [0.0], "0001": [0.0]}, {"0000": [1.0], "0001": [1.0]}])
+    assert il_intervals("instructionnav", seeds)[key] == [0.0, 1.0]  # only the seeds differ: either seed alone
+    houses = _il_cells(tmp_path / "houses", [{"0000": [0.0, 0.0], "0001": [1.0, 1.0]}] * 2)
+    assert il_intervals("instructionnav", houses)[key] == [0.0, 1.0]  # only the houses differ: either house alone
+    many = _il_cells(tmp_path / "many", [{f"{h:04d}": [float(h % 2)] * 4 for h in range(40)}] * 3)
+    lo, hi = il_intervals("instructionnav", many)[key]
+    assert 0.3 < lo < 0.5 < hi < 0.7  # 40 houses, half of them 1: the mean 0.5, SE ~0.08
+    (tmp_path / "many" / "seed1" / "episodes_val_unseen.jsonl").unlink()
+    assert il_intervals("instructionnav", many) == {}  # a cell without its episodes: no interval (± SE shown)
+
+
+def test_uncertainty_is_added_to_a_row_but_its_numbers_never_change(tmp_path):
+    db = tmp_path / "lb.sqlite"
+    row_id = store.add(db, _row("a", {"m": 0.5, "n": 0.25, "_se": {"m": 0.01}}))
+    store.add_uncertainty(db, row_id, "_interval95", {"m": [0.4, 0.6]})
+    store.add_uncertainty(db, row_id, "_interval95", {"m": [0.4, 0.6], "n": [0.2, 0.3]})  # the same again: fine
+    (row,) = store.rows(db)
+    assert row["metrics"] == {"m": 0.5, "n": 0.25, "_se": {"m": 0.01},
+                              "_interval95": {"m": [0.4, 0.6], "n": [0.2, 0.3]}}
+    assert row["id"] == row_id and store.text_path(db).read_text().count("_interval95") == 1  # the mirror follows
+    for key, entries, match in [("m", {"m": 1.0}, "is a metric"), ("_interval95", {"x": [0, 1]}, "no metric 'x'"),
+                                ("_interval95", {"m": [0.0, 1.0]}, "already holds"),
+                                ("_se", {"m": 0.5}, "already holds")]:
+        with pytest.raises(store.StoreError, match=match):
+            store.add_uncertainty(db, row_id, key, entries)
+    with pytest.raises(store.StoreError, match="no submission with id 99"):
+        store.add_uncertainty(db, 99, "_se", {"m": 0.01})
+    assert store.rows(db) == [row]  # nothing refused was written
+
+
 def test_markdown_ranks_best_first(tmp_path):
     rows = [{"id": 1, "name": "a", "baseline": 0, "metrics": {"m": 0.1}},
             {"id": 2, "name": "b", "baseline": 1, "metrics": {"m": 0.5}}]
@@ -248,6 +301,8 @@ def test_an_imitation_suite_ranks_by_its_cells_and_older_versions_keep_their_pag
     (row,) = store.rows(db, get_suite("smoke-il").version)
     spl = row["metrics"]["instructionnav_bc_val_unseen_spl"]
     assert 0.0 <= spl <= 1.0 and "instructionnav_bc_val_unseen_spl" in row["metrics"]["_se"]  # two seeds
+    lo, hi = row["metrics"]["_interval95"]["instructionnav_bc_val_unseen_spl"]  # houses and seeds resampled
+    assert 0.0 <= lo <= spl <= hi <= 1.0
     assert (work / "il_walks").is_dir()  # the oracle's walks, rendered once for every submission
     assert main(["leaderboard", "page", *args, "--out", str(tmp_path / "page")]) == 0
     index = (tmp_path / "page" / "index.html").read_text()
@@ -277,7 +332,7 @@ def test_imitation_cells_side_by_side_give_the_numbers_of_one_by_one(tmp_path, c
     assert "--jobs must be >= 0" in capsys.readouterr().err
 
 
-def test_baselines_at_several_pretraining_seeds_get_one_row_of_their_mean_and_se(tmp_path):
+def test_baselines_at_several_pretraining_seeds_get_one_row_of_their_mean_and_interval(tmp_path):
     from crl_bench.leaderboard.page import html_page, over_seeds
 
     rows = [dict(_row(f"crl (small, seed {k})", {"m": v, "n": 1.0, "_interval95": {"m": [v - 0.1, v + 0.1]}}),
@@ -287,11 +342,14 @@ def test_baselines_at_several_pretraining_seeds_get_one_row_of_their_mean_and_se
              dict(_row("crl (small, seed 0, ONNX)", {"m": 5.0}), id=11, baseline=True)]  # another name
     (agg,) = over_seeds(rows)
     assert agg["name"] == "crl (small, seeds 0,1,2)" and agg["metrics"]["m"] == pytest.approx(0.3)
-    assert agg["metrics"]["_se"]["m"] == pytest.approx(0.1 / 3 ** 0.5)  # std 0.1 over 3 encoders
-    assert "_interval95" not in agg["metrics"]  # the spread across seeds, not the encoders' own intervals
+    se = 0.1 / 3 ** 0.5  # std 0.1 over 3 encoders
+    assert agg["metrics"]["_se"]["m"] == pytest.approx(se)
+    # the t interval of 3 values (t(0.975, 2) = 4.3027, a table value), not the encoders' own intervals
+    assert agg["metrics"]["_interval95"]["m"] == pytest.approx([0.3 - 4.3027 * se, 0.3 + 4.3027 * se], abs=1e-4)
     md = markdown(rows, "m", "v", columns=("m",))
     first, rest = md.split("Baselines over pretraining seeds", 1)
     assert "| n |" not in md and "| m |" in first  # only the suite's shown columns
-    assert "crl (small, seeds 0,1,2)" in rest and "0.300 ± 0.058" in rest and "seeds" not in first.split("\n", 1)[1]
+    assert "crl (small, seeds 0,1,2)" in rest and "0.300 [0.052, 0.548]" in rest
+    assert "seeds" not in first.split("\n", 1)[1]
     assert "<table id='seeds'>" in html_page(rows, "m", "v", columns=("m",))
     assert "<table id='seeds'>" not in html_page(rows[3:], "m", "v")  # no method at two seeds: no second table

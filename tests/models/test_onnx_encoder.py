@@ -163,6 +163,49 @@ def test_a_model_over_the_time_budget_is_refused(tmp_path):
         check_onnx_submission(path, (SIZE,), frame_budget_s=1e-9)
 
 
+def test_a_model_over_the_memory_cap_is_refused_by_name(tmp_path):
+    from crl_bench.models.onnx_encoder import MAX_BATCH, MEMORY_CAP_BYTES
+
+    # the image tiled R times along its channels, then averaged to one feature: R * 3 * S * S floats a frame
+    repeats = 16384
+    per_frame = repeats * 3 * SIZE * SIZE * 4
+    assert per_frame * MAX_BATCH > MEMORY_CAP_BYTES > per_frame * 8  # over the cap only at the largest batch
+    model = helper.make_model(helper.make_graph(
+        [helper.make_node("Tile", ["image", "repeats"], ["t"]), helper.make_node("GlobalAveragePool", ["t"], ["p"]),
+         helper.make_node("ReduceMean", ["p"], ["m"], axes=[1], keepdims=1),
+         helper.make_node("Flatten", ["m"], ["features"])], "tiled",
+        [helper.make_tensor_value_info("image", TensorProto.FLOAT, ["B", 3, SIZE, SIZE])],
+        [helper.make_tensor_value_info("features", TensorProto.FLOAT, ["B", 1])],
+        initializer=[numpy_helper.from_array(np.array([1, repeats, 1, 1], np.int64), "repeats")]),
+        opset_imports=[helper.make_opsetid("", 17)], ir_version=8)
+    path = _save(model, tmp_path)
+    x = torch.rand(2, 3, SIZE, SIZE, generator=torch.Generator().manual_seed(0))
+    torch.testing.assert_close(OnnxEncoder(path)(x)[:, 0], x.mean(dim=(1, 2, 3)))  # within the cap: it runs
+    with pytest.raises(SubmissionError, match=r"needs more than the 2 GiB .* for a batch of 64 frames"):
+        check(path, input_sizes=(SIZE,))
+
+
+def test_batches_over_the_largest_are_split_with_the_same_features(tmp_path):
+    from crl_bench.models.onnx_encoder import MAX_BATCH
+
+    enc = OnnxEncoder(_save(_model(), tmp_path))
+    session, seen = enc.session, []
+
+    class Counting:  # the session, noting the batch of each call
+        def run(self, names, feeds):
+            seen.append(len(next(iter(feeds.values()))))
+            return session.run(names, feeds)
+
+    enc.session = Counting()
+    x = torch.rand(MAX_BATCH * 2 + 3, 3, SIZE, SIZE, generator=torch.Generator().manual_seed(2))
+    whole = enc(x)
+    assert seen == [MAX_BATCH, MAX_BATCH, 3]
+    assert whole.shape == (len(x), 4) and enc(x[:0]).shape == (0, 4)
+    ref = _reference(x)
+    # each frame's features as the torch reference computes them (tests/tolerance.py), whichever call it was in
+    torch.testing.assert_close(whole, ref, rtol=0, atol=accumulation_atol([27, SIZE * SIZE], float(ref.abs().max())))
+
+
 def test_every_registered_encoder_exports_within_the_allowed_operators(tmp_path):
     from crl_bench.models.encoders import ENCODERS
     from crl_bench.models.onnx_encoder import ALLOWED_OPS
