@@ -1,6 +1,6 @@
 """Wall time of each imitation cell of a study, per (task, learner, method): the seconds of training
 and of the whole cell (training and evaluation) that ``cell.json`` records, mean and max over seeds,
-against issue 15's targets (BC <= 10 min, DAgger <= 20 min per cell on the 2-core CPU).
+against the imitation study's targets (BC <= 10 min, DAgger <= 20 min per cell on the 2-core CPU).
 
 Usage: python baselines/instruction_small/cell_times.py CELLS_DIR [--out FILE.md]
 """

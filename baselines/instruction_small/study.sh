@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The paper's Table 2 at the `small` imitation profile (issue 15), plus BC rows for ObjectNav and
+# The paper's Table 2 at the `small` imitation profile, plus BC rows for ObjectNav and
 # ImageNav, 3 seeds each (scratch: its encoder trained end to end by the imitation loss). The
 # pretrained encoders are the seed-0 encoders of the `small` pretraining study
 # (baselines/pretrain_small/study/<method>-s0/encoder), copied to where `crl-bench run` looks for

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Table 2 on CRL-InstructionNav-v1 at the `small` imitation profile (issue 34): BC for scratch, crl,
+# Table 2 on CRL-InstructionNav-v1 at the `small` imitation profile: BC for scratch, crl,
 # random, random-init and blind, and the random-agent and room-only-oracle controls, 3 seeds each;
 # v1's success criterion (1.5 m, `success_protocol="goal"`). The pretrained encoders are the seed-0
 # encoders of the `small` pretraining study (baselines/pretrain_small/study/<method>-s0/encoder),

@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
-# The short ablation of issue 12: crl at the `small` profile for 15,360 frames (60 updates), 2 seeds,
-# each issue-12 choice reverted one at a time, plus the shuffled-reward control. The reference (the
-# defaults) is the first 60 updates of the study's crl runs of seeds 0 and 1 (study.sh): nothing in
-# a run depends on its frame budget, so a 15,360-frame run is the first 60 updates of a longer one. Usage: bash baselines/pretrain_small/ablation.sh [OUT]   (default runs/pretrain_ablation)
+# The short ablation of the exploration study: crl at the `small` profile for 15,360 frames (60
+# updates), 2 seeds, each of the study's choices reverted one at a time, plus the shuffled-reward
+# control. The reference (the defaults) is the first 60 updates of the study's crl runs of seeds 0
+# and 1 (study.sh): nothing in a run depends on its frame budget, so a 15,360-frame run is the first 60 updates of a longer one. Usage: bash baselines/pretrain_small/ablation.sh [OUT]   (default runs/pretrain_ablation)
 set -uo pipefail
 OUT=${1:-runs/pretrain_ablation}
 HERE=$(dirname "$0")

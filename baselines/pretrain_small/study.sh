@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The exploration study of issue 12 at the `small` profile: METHODS x SEEDS pretraining runs,
+# The exploration study at the `small` profile: METHODS x SEEDS pretraining runs,
 # JOBS at a time (default 2, one torch thread each: the learner holds one core, its env workers
 # mostly wait), a new run starting as soon as one ends. Each run resumes from its checkpoint if
 # it exists; a finished run is skipped. Wall time per run (this invocation) in OUT/wall.txt.

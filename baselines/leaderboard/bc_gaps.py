@@ -1,0 +1,64 @@
+"""Which pairs of the board's rows BC separates, paired on the test houses.
+
+For each pair of `small-v2` rows and each BC metric: the gap of their means with a 95% interval
+whose replicates draw the test houses once for both rows (paired: a hard house is hard for both)
+and each row's BC seeds independently (``crl_bench.bootstrap``), from the rows' finished cells
+(episodes) in WORK. Writes the pairs whose interval excludes 0, and how many pairs there are: at
+95%, about 1 pair in 20 excludes 0 by chance alone.
+
+Usage: python baselines/leaderboard/bc_gaps.py WORK [OUT.md]   (WORK: where the rows were evaluated)
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from crl_bench.bootstrap import cluster_counts, cluster_means, interval, seed_means
+from crl_bench.harness.tables import house_of
+from crl_bench.leaderboard import store
+
+N_BOOT = 2000
+METRICS = ("spl", "success", "ndtw")
+SPLITS = ("val_unseen", "val_seen")
+
+
+def main(work: Path, out: Path | None) -> int:
+    rows = store.rows("leaderboard/leaderboard.sqlite", "small-v2")
+    lines = ["# BC gaps between the board's rows, paired on test houses", "",
+             f"`python baselines/leaderboard/bc_gaps.py {work}`; {len(rows)} rows, "
+             f"{len(rows) * (len(rows) - 1) // 2} pairs; {N_BOOT} replicates, houses paired, BC seeds resampled.", ""]
+    for split, metric in itertools.product(SPLITS, METRICS):
+        recs = {}
+        for r in rows:
+            dirs = sorted((work / r["sha256"] / "small-v2" / "instructionnav-bc").glob("seed*"))
+            recs[r["name"]] = [[json.loads(x) for x in open(d / f"episodes_{split}.jsonl")] for d in dirs]
+        labels = sorted({house_of(e["episode_id"]) for v in recs.values() for s in v for e in s})
+        rng = np.random.default_rng(0)
+        counts = cluster_counts(len(labels), N_BOOT, rng)
+        reps = {n: seed_means([cluster_means(np.array([labels.index(house_of(e["episode_id"])) for e in s]),
+                                             [e[metric] for e in s], counts) for s in v], rng)
+                for n, v in recs.items()}
+        means = {n: float(np.mean([np.mean([e[metric] for e in s]) for s in v])) for n, v in recs.items()}
+        pairs = list(itertools.combinations(recs, 2))
+        found = []
+        for a, b in pairs:
+            lo, hi = interval(reps[a] - reps[b])
+            if lo > 0 or hi < 0:
+                found.append(f"- {a} - {b}: {means[a] - means[b]:+.3f} [{lo:+.3f}, {hi:+.3f}]")
+        episodes = sum(len(s) for s in next(iter(recs.values()))) // len(next(iter(recs.values())))
+        lines += [f"## {split} {metric} ({episodes} episodes in {len(labels)} houses): {len(found)} of {len(pairs)} "
+                  f"pairs exclude 0 (~{len(pairs) / 20:.1f} expected by chance)", "", *found, ""]
+    text = "\n".join(lines)
+    print(text)
+    if out is not None:
+        out.write_text(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main(Path(sys.argv[1]), Path(sys.argv[2]) if len(sys.argv) > 2 else None))
