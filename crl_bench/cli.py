@@ -156,8 +156,10 @@ def run(method: list[str] = ["crl"], task: list[str] = ["objectnav"],  # noqa: B
         rl = next((kind for kind in plan(grid) if kind.name == "rl"), None)
         if profile == "small" and rl is not None:
             from crl_bench.harness.references import WHAT_IT_SHOWS, reference_table
+            from crl_bench.harness.tables import find_cells
 
-            refs = reference_table(rl.tasks, {t: rl.config(grid, rl.methods[0], t) for t in rl.tasks})
+            refs = reference_table(rl.tasks, {t: rl.config(grid, rl.methods[0], t) for t in rl.tasks},
+                                   mine=find_cells([out]) if out.is_dir() else [])
             if refs:
                 print(f"\n{refs}")
             if set(rl.tasks) & {"objectnav", "imagenav"}:

@@ -118,10 +118,10 @@ def test_run_prints_reference_rows_and_what_small_objectnav_can_show(monkeypatch
     monkeypatch.setattr(crl_bench.harness.run, "run", lambda grid: "the user's table")
     assert main(["run", "--method", "crl", "--task", "objectnav"]) == 0
     out = capsys.readouterr().out
-    assert out.index("the user's table") < out.index("Reference rows") < out.index(WHAT_IT_SHOWS)
+    assert out.index("the user's table") < out.index("beside the reference rows") < out.index(WHAT_IT_SHOWS)
     assert "random agent (reference) | no policy" in out and "scratch (reference) | this run's" in out
     assert main(["run", "--method", "crl", "--task", "pointnav", "--profile", "smoke"]) == 0
-    assert "Reference rows" not in capsys.readouterr().out  # references are small-profile cells
+    assert "reference rows" not in capsys.readouterr().out  # references are small-profile cells
 
 
 def test_export_onnx_writes_a_file_the_leaderboard_accepts_with_the_same_features(tmp_path, capsys):

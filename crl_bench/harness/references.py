@@ -33,10 +33,13 @@ def _differences(reference: dict, cfg) -> list[str]:
     return [k for k in differences(cfg, reference) if k not in NOT_SETTINGS]
 
 
-def reference_table(tasks: list[str], configs: dict, root: Path = REFERENCE_DIR) -> str | None:
+def reference_table(tasks: list[str], configs: dict, root: Path = REFERENCE_DIR,
+                    mine: list[dict] | None = None) -> str | None:
     """Markdown rows of the reference cells of ``tasks`` (``configs``: this run's downstream config of
-    each task, to say whether the settings match), then the random agent on the same episodes; None
-    when there are no committed references (not a clone, or other tasks)."""
+    each task, to say whether the settings match), then the random agent on the same episodes, under
+    the rows of this run's own cells ``mine`` (:func:`crl_bench.harness.tables.find_cells`), so the
+    user's numbers stand beside the references; None when there are no committed references (not
+    a clone, or other tasks)."""
     from crl_bench.harness.tables import COLUMN_NAMES, _fmt, metric_keys, table_rows
 
     if not (root / "cells").is_dir():
@@ -48,9 +51,17 @@ def reference_table(tasks: list[str], configs: dict, root: Path = REFERENCE_DIR)
     if not cells and not agent:
         return None
     methods, found, aggs = table_rows(cells + agent)
-    header = ["reference row", "settings"] + [f"{t} {COLUMN_NAMES[m]}" for t in found for m in metric_keys(t)]
-    lines = [f"Reference rows ({root.relative_to(root.parents[1])}, code {meta['code_version']}; "
-             f"{meta['note']}):", "", "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    header = ["row", "settings"] + [f"{t} {COLUMN_NAMES[m]}" for t in found for m in metric_keys(t)]
+    lines = [f"Your rows beside the reference rows ({root.relative_to(root.parents[1])}, code "
+             f"{meta['code_version']}; {meta['note']}):", "", "| " + " | ".join(header) + " |",
+             "|" + "---|" * len(header)]
+    own = [c for c in mine or () if c["task"] in found]
+    if own:
+        my_methods, _, my_aggs = table_rows(own)
+        for method in my_methods:
+            lines.append("| " + " | ".join([f"{method} (this run)", "this run's"]
+                                           + [_fmt(my_aggs.get((method, t)), m) for t in found for m in metric_keys(t)])
+                         + " |")
     for method in methods:
         differ = sorted({d for c in cells if c["method"] == method
                          for d in _differences(load_json(Path(c["_dir"]) / "config.json", ""), configs[c["task"]])})
