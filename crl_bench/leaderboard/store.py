@@ -21,7 +21,7 @@ import json
 import random
 import sqlite3
 import time
-from contextlib import closing
+from contextlib import closing, contextmanager
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -65,10 +65,22 @@ def dump(path: str | Path) -> Path:
     return out
 
 
-def _restore(con: sqlite3.Connection, text: Path) -> None:
-    """Fill a new, empty database from its text mirror (ids and dates as they were)."""
+@contextmanager
+def _transaction(con: sqlite3.Connection):
+    """One write transaction (``BEGIN IMMEDIATE``: it waits for other writers), committed when the
+    block ends, rolled back if it raises."""
     con.execute("BEGIN IMMEDIATE")
     try:
+        yield
+    except BaseException:
+        con.execute("ROLLBACK")
+        raise
+    con.execute("COMMIT")
+
+
+def _restore(con: sqlite3.Connection, text: Path) -> None:
+    """Fill a new, empty database from its text mirror (ids and dates as they were)."""
+    with _transaction(con):
         for n, line in enumerate(text.read_text().splitlines(), 1):
             if not line.strip():
                 continue
@@ -79,10 +91,6 @@ def _restore(con: sqlite3.Connection, text: Path) -> None:
                 raise StoreError(f"{text}, line {n}: not a leaderboard row ({e}); restore the file from git") from None
             con.execute(f"INSERT INTO submissions ({', '.join(COLUMNS)}) VALUES ({', '.join('?' * len(COLUMNS))})",
                         values)
-        con.execute("COMMIT")
-    except BaseException:
-        con.execute("ROLLBACK")
-        raise
 
 
 def connect(path: str | Path) -> sqlite3.Connection:
@@ -132,23 +140,17 @@ def add(path: str | Path, row: dict) -> int:
 
 def _add(path: str | Path, row: dict) -> int:
     with closing(connect(path)) as con:
-        con.execute("BEGIN IMMEDIATE")
-        try:
+        with _transaction(con):
             found = con.execute("SELECT id FROM submissions WHERE name=? AND sha256=? AND suite_version=?",
                                 (row["name"], row["sha256"], row["suite_version"])).fetchone()
             if found is not None:
-                con.execute("COMMIT")
                 return int(found[0])
             values = {**row, "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
                       "metrics": json.dumps(row["metrics"], sort_keys=True), "baseline": int(row.get("baseline", 0))}
             cols = [c for c in COLUMNS if c != "id"]
             cur = con.execute(f"INSERT INTO submissions ({', '.join(cols)}) VALUES ({', '.join('?' * len(cols))})",
                               [values[c] for c in cols])
-            con.execute("COMMIT")
-            return int(cur.lastrowid)
-        except BaseException:
-            con.execute("ROLLBACK")
-            raise
+        return int(cur.lastrowid)
 
 
 def rows(path: str | Path, suite_version: str | None = None) -> list[dict]:
@@ -174,8 +176,7 @@ def add_uncertainty(path: str | Path, row_id: int, key: str, entries: dict) -> N
                          "never change; submit the encoder again for new ones")
     with exclusive(Path(str(path) + ".lock"), f"a write to {path}"):
         with closing(connect(path)) as con:
-            con.execute("BEGIN IMMEDIATE")
-            try:
+            with _transaction(con):
                 found = con.execute("SELECT metrics FROM submissions WHERE id=?", (int(row_id),)).fetchone()
                 if found is None:
                     raise StoreError(f"no submission with id {row_id} in {path} (crl-bench leaderboard show "
@@ -190,10 +191,6 @@ def add_uncertainty(path: str | Path, row_id: int, key: str, entries: dict) -> N
                     have[metric] = value
                 con.execute("UPDATE submissions SET metrics=? WHERE id=?", (json.dumps(metrics, sort_keys=True),
                                                                             int(row_id)))
-                con.execute("COMMIT")
-            except BaseException:
-                con.execute("ROLLBACK")
-                raise
         dump(path)
 
 

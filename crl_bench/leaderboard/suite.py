@@ -212,10 +212,10 @@ def il_intervals(task: str, dirs: list[Path], n_boot: int = IL_BOOTSTRAP) -> dic
         if not all(f.is_file() for f in files):
             continue
         seeds = [load_jsonl(f, redo_fix(f.parent), required=("episode_id",)) for f in files]
-        labels = sorted({house_of(r["episode_id"]) for recs in seeds for r in recs})
-        houses = [np.array([labels.index(house_of(r["episode_id"])) for r in recs], dtype=np.int64) for recs in seeds]
+        index = {h: k for k, h in enumerate(sorted({house_of(r["episode_id"]) for recs in seeds for r in recs}))}
+        houses = [np.array([index[house_of(r["episode_id"])] for r in recs], dtype=np.int64) for recs in seeds]
         rng = np.random.default_rng(0)
-        counts = cluster_counts(len(labels), n_boot, rng)
+        counts = cluster_counts(len(index), n_boot, rng)
         for metric in cells[0]["splits"][split]:
             if not all(recs and all(isinstance(r.get(metric), (int, float)) for r in recs) for recs in seeds):
                 continue  # a cell-level number (the episode count), not a mean of episodes
