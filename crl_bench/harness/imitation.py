@@ -20,10 +20,11 @@ one of the controls:
   goal object's room, then STOP (``cells/room-oracle/<task>/seed<k>/``, learner ``none``): what
   knowing the goal room, and nothing of the object, scores.
 
-Every trained InstructionNav cell (``blind`` aside) is also evaluated with *shuffled* instructions
-(does the wording matter?): the evaluated episode at position ``j`` of a split gets the instruction
-of the one at ``(j + n // 2) % n`` (deterministic; never its own when ``n >= 2``), logged in
-``episodes_<split>-shuffled.jsonl`` and reported as the row ``<method> (shuffled)``.
+Every trained InstructionNav cell (``blind`` aside; unless ``shuffled_control`` is off) is also
+evaluated with *shuffled* instructions (does the wording matter?): the evaluated episode at
+position ``j`` of a split gets the instruction of the one at ``(j + n // 2) % n`` (deterministic;
+never its own when ``n >= 2``), logged in ``episodes_<split>-shuffled.jsonl`` and reported as the
+row ``<method> (shuffled)``.
 """
 
 from __future__ import annotations
@@ -103,6 +104,18 @@ def eval_splits(task: str) -> tuple[str, ...]:
     from crl_bench.registry import task_class
 
     return getattr(task_class(task), "IL_EVAL_SPLITS", None) or (DownstreamConfig.eval_split,)
+
+
+def cell_splits(cfg: ILConfig) -> tuple[str, ...]:
+    """The splits a cell of ``cfg`` evaluates: ``cfg.eval_split`` alone, else every one of
+    :func:`eval_splits`; ValueError naming the valid ones for a split the task does not evaluate on."""
+    splits = eval_splits(cfg.task)
+    if cfg.eval_split is None:
+        return splits
+    if cfg.eval_split not in splits:
+        raise ValueError(f"eval_split {cfg.eval_split!r} is not an evaluation split of {cfg.task}; "
+                         f"valid: {', '.join(splits)} (or None for all)")
+    return (cfg.eval_split,)
 
 
 def eval_indices(cfg: ILConfig, split: str) -> list[int]:
@@ -289,7 +302,7 @@ def _run_il_cell(cfg: ILConfig, method: str, encoder_dir: Path | None, cell_dir:
         if method == ROOM_ORACLE and task_class(cfg.task).GOAL_KEY != "instruction":
             raise ValueError(f"{ROOM_ORACLE} is a control of the instruction tasks (its goal room is the named "
                              f"object's), not of {cfg.task}")
-        for split in eval_splits(cfg.task):
+        for split in cell_splits(cfg):
             agent = RandomAgent(seed=cfg.seed) if method == RANDOM_AGENT else RoomOracleAgent
             splits[split] = _evaluate(cfg, agent, split, eval_indices(cfg, split), progress,
                                       cell_dir / f"episodes_{split}.jsonl")
@@ -315,11 +328,11 @@ def _run_il_cell(cfg: ILConfig, method: str, encoder_dir: Path | None, cell_dir:
                 policy.load_state_dict(load_state(policy_path)[0]["policy"])
             except (CheckpointError, KeyError, RuntimeError) as e:
                 raise CheckpointError(f"{policy_path} is not this cell's policy ({e}); {redo_fix(cell_dir)}") from None
-        for split in eval_splits(cfg.task):
+        for split in cell_splits(cfg):
             idx = eval_indices(cfg, split)
             splits[split] = _evaluate(cfg, Seq2SeqAgent(policy, encoder), split, idx, progress,
                                       cell_dir / f"episodes_{split}.jsonl")
-            if goal == "instruction" and method != BLIND:
+            if goal == "instruction" and method != BLIND and cfg.shuffled_control:
                 agent = ShuffledInstructionAgent(Seq2SeqAgent(policy, encoder), shuffled_donors(cfg.task, split, idx))
                 shuffled[split] = _evaluate(cfg, agent, split, idx, progress,
                                             cell_dir / f"episodes_{split}-{SHUFFLED}.jsonl")

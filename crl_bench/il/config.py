@@ -59,6 +59,13 @@ class ILConfig:
     eval_max_distance: float | None = None
     """Only evaluate fixed episodes whose start geodesic distance is at most this (None: all; ObjectNav
     and ImageNav take their downstream profile's: :func:`crl_bench.profiles.get_il_profile`)."""
+    eval_split: str | None = None
+    """Evaluate on this one split only (None: every evaluation split of the task,
+    :func:`crl_bench.harness.imitation.eval_splits`; InstructionNav's ``val_seen`` and ``val_unseen``)."""
+    shuffled_control: bool = True
+    """Also evaluate a trained instruction-following policy with shuffled instructions (the
+    ``(shuffled)`` control rows, :mod:`crl_bench.harness.imitation`); False skips it (the leaderboard
+    shows no control)."""
     seeds: int = 3
     """Seeds (independently trained policies) per (method, task, learner) cell of ``crl-bench run``."""
     normalize_features: bool = True

@@ -47,17 +47,28 @@ class Suite:
     :mod:`crl_bench.harness.imitation`), evaluated on their ``val_seen`` and ``val_unseen`` episodes."""
     il_seeds: tuple[int, ...] = ()
     """Imitation seeds per task."""
+    il_overrides: tuple[tuple[str, object], ...] = ()
+    """``(field, value)`` pairs of :class:`~crl_bench.il.config.ILConfig` that the imitation cells
+    change from the profile (which episodes they evaluate)."""
     shown: tuple[str, ...] = ()
     """The metrics the page and the Markdown show, in this order (empty: every metric); the store
     keeps every metric of a row either way."""
 
 
+PROBES_SHOWN = ("probe_objects", "probe_room_type", "probe_free_space", "probe_same_place")
+"""The four probes' primary metrics, in the page's order."""
+IL_METRICS_SHOWN = ("spl", "success", "ndtw")
+"""The imitation metrics the page shows per split."""
+
 SUITES = {
-    "small": Suite("small", "small-v2", "small", (), (), True, "probe_objects", 64,
+    "small": Suite("small", "small-v3", "small", (), (), True, "probe_objects", 64,
                    il_tasks=("instructionnav",), il_seeds=(0, 1, 2),
-                   shown=("probe_objects", "probe_room_type", "probe_free_space", "probe_same_place",
-                          *(f"instructionnav_bc_{split}_{m}" for split in ("val_unseen", "val_seen")
-                            for m in ("spl", "success", "ndtw")))),
+                   il_overrides=(("eval_split", "val_unseen"), ("eval_episodes", None), ("shuffled_control", False)),
+                   shown=(*PROBES_SHOWN, *(f"instructionnav_bc_val_unseen_{m}" for m in IL_METRICS_SHOWN))),
+    "small-v2": Suite("small-v2", "small-v2", "small", (), (), True, "probe_objects", 64,
+                      il_tasks=("instructionnav",), il_seeds=(0, 1, 2),
+                      shown=(*PROBES_SHOWN, *(f"instructionnav_bc_{split}_{m}" for split in ("val_unseen", "val_seen")
+                                              for m in IL_METRICS_SHOWN))),
     "small-rl": Suite("small-rl", "small-v1", "small", ("objectnav", "imagenav"), (0, 1, 2), True, "probe_objects",
                       64),
     "smoke": Suite("smoke", "smoke-v2", "smoke", ("pointnav",), (0, 1), False, "pointnav_softspl", 64),
@@ -70,7 +81,12 @@ SUITES = {
   this scale, each beyond 2 combined SE between at least one pair of the ``small`` study's
   encoders (``baselines/probe_small/``, ``baselines/instruction_small/``; the pairs: README of
   ``leaderboard/``): the four linear probes (with their 95% intervals) and InstructionNav
-  behaviour cloning on frozen features, seeds 0-2.
+  behaviour cloning on frozen features, seeds 0-2, evaluated on all 100 ``val_unseen`` episodes
+  (25 houses; the paper's split for instruction following) without the shuffled control
+  (``small-v3``).
+- ``small-v2``: the board before it, the same probes and BC cells but evaluated on the first 25
+  episodes of ``val_seen`` and of ``val_unseen`` (the imitation profile's; those of ``val_unseen``
+  are in 7 houses): too few to tell the rows' BC apart (``baselines/leaderboard/bc_gaps.md``).
 - ``small-rl``: the frozen-encoder ObjectNav and ImageNav RL cells and the probes (the first board,
   ``small-v1``: its RL cells score success 0 for every encoder at this scale, so they rank nothing).
 - ``smoke``: two PointNav cells, seconds each, for tests (two, so that a resumed evaluation has a
@@ -284,7 +300,8 @@ def _imitation(submission, suite: Suite, task: str, seed: int, work: Path, cell_
     from crl_bench.harness.imitation import run_il_cell
     from crl_bench.profiles import get_il_profile
 
-    cfg = get_il_profile(suite.profile, task, IL_LEARNER, seed=seed, image_size=suite.input_size)
+    cfg = get_il_profile(suite.profile, task, IL_LEARNER, seed=seed, image_size=suite.input_size,
+                         **dict(suite.il_overrides))
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:

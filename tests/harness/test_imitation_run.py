@@ -209,3 +209,24 @@ def test_the_room_oracle_control_stops_in_the_goal_room_and_only_on_instruction_
     with pytest.raises(ValueError, match="room-oracle is a control of the instruction tasks"):
         run_il_cell(get_il_profile("smoke", "objectnav", "bc"), ROOM_ORACLE, None, tmp_path / "x", "small_cnn",
                     progress=False)
+
+
+def test_one_split_without_the_shuffled_control(tmp_path):
+    """``eval_split`` and ``shuffled_control=False`` (the leaderboard's ``small`` suite): the cell
+    evaluates that split alone, every eligible episode when ``eval_episodes`` is None, and writes no
+    control; a split the task does not evaluate on is refused by name."""
+    from crl_bench.harness.imitation import cell_splits, eval_indices, run_il_cell
+    from crl_bench.leaderboard.suite import get_suite
+
+    cfg = get_il_profile("smoke", "instructionnav", eval_split="val_unseen", eval_episodes=3, shuffled_control=False)
+    assert cell_splits(cfg) == ("val_unseen",)
+    assert cell_splits(cfg.replace(eval_split=None)) == ("val_seen", "val_unseen")
+    with pytest.raises(ValueError, match="valid: val_seen, val_unseen"):
+        cell_splits(cfg.replace(eval_split="test"))
+    cell = run_il_cell(cfg, "random-init", None, tmp_path / "cell", "small_cnn", progress=False,
+                       walks_dir=tmp_path / "walks")
+    assert set(cell["splits"]) == {"val_unseen"} and "shuffled" not in cell
+    assert cell["splits"]["val_unseen"]["episodes"] == 3
+    assert sorted(p.name for p in (tmp_path / "cell").glob("episodes_*")) == ["episodes_val_unseen.jsonl"]
+    small = get_il_profile("small", "instructionnav", **dict(get_suite("small").il_overrides))
+    assert len(eval_indices(small, "val_unseen")) == 100  # every val_unseen episode, not the profile's first 25
