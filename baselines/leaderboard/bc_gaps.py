@@ -1,12 +1,14 @@
 """Which pairs of the board's rows BC separates, paired on the test houses.
 
-For each pair of `small-v2` rows and each BC metric: the gap of their means with a 95% interval
-whose replicates draw the test houses once for both rows (paired: a hard house is hard for both)
-and each row's BC seeds independently (``crl_bench.bootstrap``), from the rows' finished cells
-(episodes) in WORK. Writes the pairs whose interval excludes 0, and how many pairs there are: at
-95%, about 1 pair in 20 excludes 0 by chance alone.
+For each pair of one suite version's rows (default: the default suite's) and each BC metric: the
+gap of their means with a 95% interval whose replicates draw the test houses once for both rows
+(paired: a hard house is hard for both) and each row's BC seeds independently
+(``crl_bench.bootstrap``), from the rows' finished cells (episodes) in WORK. Writes the pairs whose
+interval excludes 0, and how many pairs there are: at 95%, about 1 pair in 20 excludes 0 by chance
+alone.
 
-Usage: python baselines/leaderboard/bc_gaps.py WORK [OUT.md]   (WORK: where the rows were evaluated)
+Usage: python baselines/leaderboard/bc_gaps.py WORK [OUT.md] [--version V]   (WORK: where the rows were
+evaluated; V: a suite version, e.g. small-v2)
 """
 
 from __future__ import annotations
@@ -21,21 +23,25 @@ import numpy as np
 from crl_bench.bootstrap import cluster_counts, cluster_means, interval, seed_means
 from crl_bench.harness.tables import house_of
 from crl_bench.leaderboard import store
+from crl_bench.leaderboard.suite import get_suite
 
 N_BOOT = 2000
 METRICS = ("spl", "success", "ndtw")
 SPLITS = ("val_unseen", "val_seen")
 
 
-def main(work: Path, out: Path | None) -> int:
-    rows = store.rows("leaderboard/leaderboard.sqlite", "small-v2")
-    lines = ["# BC gaps between the board's rows, paired on test houses", "",
-             f"`python baselines/leaderboard/bc_gaps.py {work}`; {len(rows)} rows, "
+def main(work: Path, out: Path | None, version: str) -> int:
+    rows = store.rows("leaderboard/leaderboard.sqlite", version)
+    lines = [f"# BC gaps between the board's rows ({version}), paired on test houses", "",
+             f"`python baselines/leaderboard/bc_gaps.py {work} --version {version}`; {len(rows)} rows, "
              f"{len(rows) * (len(rows) - 1) // 2} pairs; {N_BOOT} replicates, houses paired, BC seeds resampled.", ""]
     for split, metric in itertools.product(SPLITS, METRICS):
+        dirs_of = {r["name"]: sorted((work / r["sha256"] / version / "instructionnav-bc").glob("seed*")) for r in rows}
+        if not all((d / f"episodes_{split}.jsonl").is_file() for v in dirs_of.values() for d in v):
+            continue  # a split this version does not evaluate
         recs = {}
         for r in rows:
-            dirs = sorted((work / r["sha256"] / "small-v2" / "instructionnav-bc").glob("seed*"))
+            dirs = dirs_of[r["name"]]
             recs[r["name"]] = [[json.loads(x) for x in open(d / f"episodes_{split}.jsonl")] for d in dirs]
         labels = sorted({house_of(e["episode_id"]) for v in recs.values() for s in v for e in s})
         rng = np.random.default_rng(0)
@@ -61,4 +67,9 @@ def main(work: Path, out: Path | None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main(Path(sys.argv[1]), Path(sys.argv[2]) if len(sys.argv) > 2 else None))
+    args = sys.argv[1:]
+    chosen = get_suite("small").version
+    if "--version" in args:
+        i = args.index("--version")
+        chosen, args = args[i + 1], args[:i] + args[i + 2:]
+    raise SystemExit(main(Path(args[0]), Path(args[1]) if len(args) > 1 else None, chosen))

@@ -86,7 +86,7 @@ SUITES = {
   (``small-v3``).
 - ``small-v2``: the board before it, the same probes and BC cells but evaluated on the first 25
   episodes of ``val_seen`` and of ``val_unseen`` (the imitation profile's; those of ``val_unseen``
-  are in 7 houses): too few to tell the rows' BC apart (``baselines/leaderboard/bc_gaps.md``).
+  are in 7 houses): too few to tell the rows' BC apart (``baselines/leaderboard/bc_gaps_v2.md``).
 - ``small-rl``: the frozen-encoder ObjectNav and ImageNav RL cells and the probes (the first board,
   ``small-v1``: its RL cells score success 0 for every encoder at this scale, so they rank nothing).
 - ``smoke``: two PointNav cells, seconds each, for tests (two, so that a resumed evaluation has a
