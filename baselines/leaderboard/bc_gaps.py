@@ -13,14 +13,14 @@ evaluated; V: a suite version, e.g. small-v2)
 
 from __future__ import annotations
 
+import argparse
 import itertools
-import json
-import sys
 from pathlib import Path
 
 import numpy as np
 
 from crl_bench.bootstrap import cluster_counts, cluster_means, interval, seed_means
+from crl_bench.files import load_jsonl
 from crl_bench.harness.tables import house_of
 from crl_bench.leaderboard import store
 from crl_bench.leaderboard.suite import get_suite
@@ -35,30 +35,32 @@ def main(work: Path, out: Path | None, version: str) -> int:
     lines = [f"# BC gaps between the board's rows ({version}), paired on test houses", "",
              f"`python baselines/leaderboard/bc_gaps.py {work} --version {version}`; {len(rows)} rows, "
              f"{len(rows) * (len(rows) - 1) // 2} pairs; {N_BOOT} replicates, houses paired, BC seeds resampled.", ""]
-    for split, metric in itertools.product(SPLITS, METRICS):
-        dirs_of = {r["name"]: sorted((work / r["sha256"] / version / "instructionnav-bc").glob("seed*")) for r in rows}
-        if not all((d / f"episodes_{split}.jsonl").is_file() for v in dirs_of.values() for d in v):
+    for split in SPLITS:
+        files = {r["name"]: [d / f"episodes_{split}.jsonl" for d in
+                             sorted((work / r["sha256"] / version / "instructionnav-bc").glob("seed*"))] for r in rows}
+        if not all(f.is_file() for v in files.values() for f in v):
             continue  # a split this version does not evaluate
-        recs = {}
-        for r in rows:
-            dirs = dirs_of[r["name"]]
-            recs[r["name"]] = [[json.loads(x) for x in open(d / f"episodes_{split}.jsonl")] for d in dirs]
-        labels = sorted({house_of(e["episode_id"]) for v in recs.values() for s in v for e in s})
-        rng = np.random.default_rng(0)
-        counts = cluster_counts(len(labels), N_BOOT, rng)
-        reps = {n: seed_means([cluster_means(np.array([labels.index(house_of(e["episode_id"])) for e in s]),
-                                             [e[metric] for e in s], counts) for s in v], rng)
-                for n, v in recs.items()}
-        means = {n: float(np.mean([np.mean([e[metric] for e in s]) for s in v])) for n, v in recs.items()}
-        pairs = list(itertools.combinations(recs, 2))
-        found = []
-        for a, b in pairs:
-            lo, hi = interval(reps[a] - reps[b])
-            if lo > 0 or hi < 0:
-                found.append(f"- {a} - {b}: {means[a] - means[b]:+.3f} [{lo:+.3f}, {hi:+.3f}]")
+        recs = {n: [load_jsonl(f, f"delete {f.parent} to evaluate it again", required=("episode_id",)) for f in v]
+                for n, v in files.items()}
+        index = {h: k for k, h in enumerate(sorted({house_of(e["episode_id"]) for v in recs.values()
+                                                    for s in v for e in s}))}
+        houses = {n: [np.array([index[house_of(e["episode_id"])] for e in s], dtype=np.int64) for s in v]
+                  for n, v in recs.items()}
         episodes = sum(len(s) for s in next(iter(recs.values()))) // len(next(iter(recs.values())))
-        lines += [f"## {split} {metric} ({episodes} episodes in {len(labels)} houses): {len(found)} of {len(pairs)} "
-                  f"pairs exclude 0 (~{len(pairs) / 20:.1f} expected by chance)", "", *found, ""]
+        pairs = list(itertools.combinations(recs, 2))
+        for metric in METRICS:
+            rng = np.random.default_rng(0)  # every metric the same house draws
+            counts = cluster_counts(len(index), N_BOOT, rng)
+            reps = {n: seed_means([cluster_means(h, [e[metric] for e in s], counts) for h, s in zip(houses[n], v)], rng)
+                    for n, v in recs.items()}
+            means = {n: float(np.mean([np.mean([e[metric] for e in s]) for s in v])) for n, v in recs.items()}
+            found = []
+            for a, b in pairs:
+                lo, hi = interval(reps[a] - reps[b])
+                if lo > 0 or hi < 0:
+                    found.append(f"- {a} - {b}: {means[a] - means[b]:+.3f} [{lo:+.3f}, {hi:+.3f}]")
+            lines += [f"## {split} {metric} ({episodes} episodes in {len(index)} houses): {len(found)} of "
+                      f"{len(pairs)} pairs exclude 0 (~{len(pairs) / 20:.1f} expected by chance)", "", *found, ""]
     text = "\n".join(lines)
     print(text)
     if out is not None:
@@ -67,9 +69,9 @@ def main(work: Path, out: Path | None, version: str) -> int:
 
 
 if __name__ == "__main__":
-    args = sys.argv[1:]
-    chosen = get_suite("small").version
-    if "--version" in args:
-        i = args.index("--version")
-        chosen, args = args[i + 1], args[:i] + args[i + 2:]
-    raise SystemExit(main(Path(args[0]), Path(args[1]) if len(args) > 1 else None, chosen))
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("work", type=Path, help="where the rows were evaluated (a clone's leaderboard/work)")
+    parser.add_argument("out", type=Path, nargs="?", help="also write the Markdown here")
+    parser.add_argument("--version", default=get_suite("small").version, help="a suite version, e.g. small-v2")
+    args = parser.parse_args()
+    raise SystemExit(main(args.work, args.out, args.version))

@@ -60,15 +60,19 @@ PROBES_SHOWN = ("probe_objects", "probe_room_type", "probe_free_space", "probe_s
 IL_METRICS_SHOWN = ("spl", "success", "ndtw")
 """The imitation metrics the page shows per split."""
 
+
+def _bc_shown(*splits: str) -> tuple[str, ...]:
+    """The InstructionNav BC columns of ``splits``, each split's :data:`IL_METRICS_SHOWN` in turn."""
+    return tuple(f"instructionnav_bc_{split}_{m}" for split in splits for m in IL_METRICS_SHOWN)
+
 SUITES = {
     "small": Suite("small", "small-v3", "small", (), (), True, "probe_objects", 64,
                    il_tasks=("instructionnav",), il_seeds=(0, 1, 2),
                    il_overrides=(("eval_split", "val_unseen"), ("eval_episodes", None), ("shuffled_control", False)),
-                   shown=(*PROBES_SHOWN, *(f"instructionnav_bc_val_unseen_{m}" for m in IL_METRICS_SHOWN))),
+                   shown=(*PROBES_SHOWN, *_bc_shown("val_unseen"))),
     "small-v2": Suite("small-v2", "small-v2", "small", (), (), True, "probe_objects", 64,
                       il_tasks=("instructionnav",), il_seeds=(0, 1, 2),
-                      shown=(*PROBES_SHOWN, *(f"instructionnav_bc_{split}_{m}" for split in ("val_unseen", "val_seen")
-                                              for m in IL_METRICS_SHOWN))),
+                      shown=(*PROBES_SHOWN, *_bc_shown("val_unseen", "val_seen"))),
     "small-rl": Suite("small-rl", "small-v1", "small", ("objectnav", "imagenav"), (0, 1, 2), True, "probe_objects",
                       64),
     "smoke": Suite("smoke", "smoke-v2", "smoke", ("pointnav",), (0, 1), False, "pointnav_softspl", 64),
